@@ -42,7 +42,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import servodae  # noqa: E402
-from servodae._formulation import formulation  # noqa: E402
+from servodae.formulations import formulation  # noqa: E402
 
 from flat_peer import NumpyFlat  # noqa: E402
 from peers import CasadiJit, NaiveFsolve, casadi_available  # noqa: E402
@@ -294,7 +294,7 @@ def cli_command(out: str) -> tuple[list[str], str]:
     if exe.exists():
         return [str(exe), *args], "servodae " + " ".join(args)
     try:
-        import servodae._cli  # noqa: F401
+        import servodae.cli.main  # noqa: F401
 
         return [sys.executable, "-m", "servodae", *args], "python -m servodae " + " ".join(args)
     except ImportError:
@@ -350,7 +350,8 @@ class L(ev.Listener):
 ev.register("numba:compile", L())
 import sympy as sp
 import servodae
-from servodae import _codegen as C, _formulation as F
+from servodae.codegen import kernels as C
+from servodae import formulations as F
 T1 = time.perf_counter()
 tm = {}
 def wrap(mod, name, label):
@@ -365,7 +366,7 @@ wrap(sp, "cse", "sympy.cse (inside codegen)")
 wrap(C, "kernel_source", "codegen: Jacobians + cse + printing")
 F.FORMS = {k: (lambda f, k=k: (lambda c: (lambda t: (f(c), tm.__setitem__("derivation " + k, tm.get("derivation " + k, 0) + time.perf_counter() - t))[0])(time.perf_counter())))(v) for k, v in F.FORMS.items()}
 try:
-    from servodae._cli import main
+    from servodae.cli.main import main
     sys.argv = ["servodae", "solve", "rotary", "--method", "be-redundant", "--dt", "1e-3", "--out", sys.argv[1]]
     try: main()
     except SystemExit: pass
@@ -393,7 +394,7 @@ pr = cProfile.Profile()
 pr.enable()
 import servodae
 try:
-    from servodae._cli import main
+    from servodae.cli.main import main
     sys.argv = ["servodae", "solve", "rotary", "--method", "be-redundant", "--dt", "1e-3", "--out", sys.argv[1]]
     try: main()
     except SystemExit: pass
@@ -448,7 +449,7 @@ def main() -> int:
     reason = casadi_available()
     print(f"servodae {servodae.__version__} from {Path(servodae.__file__).parent}; numpy {np.__version__}; "
           f"CasADi: {'available' if reason is None else reason}")
-    print(f"kernel cache: {servodae._codegen.cache_dir()}\n")
+    print(f"kernel cache: {servodae.codegen.kernels.cache_dir()}\n")
 
     rows, cases = [], {}
     for name, dt in CASES:

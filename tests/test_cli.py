@@ -33,7 +33,7 @@ def run(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess
 def run_here(*args: str) -> subprocess.CompletedProcess:
     """The same command in this process (no interpreter start-up): for
     argument checks that fail before any computation."""
-    from servodae._cli import main
+    from servodae.cli.main import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -162,7 +162,7 @@ def test_maneuver_options(tmp_path):
 
 
 def test_verify_prints_deviation():
-    pytest.importorskip("servodae._verify")
+    pytest.importorskip("servodae.verification")
     res = run("solve", "planar", "--method", "flat", "--dt", "0.1", "--verify")
     assert res.returncode == 0, res.stderr
     line = [ln for ln in res.stdout.splitlines() if ln.startswith("max load deviation:")]

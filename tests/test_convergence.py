@@ -10,7 +10,7 @@ import pytest
 
 import servodae
 from servodae import models
-from servodae._integrators import BDF, RadauIIA, get_method
+from servodae.integrators.base import BDF, RadauIIA, get_method
 
 
 def fitted_order(dts, errors) -> float:

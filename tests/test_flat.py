@@ -5,7 +5,7 @@ import pytest
 
 import servodae
 from servodae import models
-from servodae._codegen import block_triangular
+from servodae.codegen.kernels import block_triangular
 
 
 @pytest.mark.parametrize("name", ["planar", "rotary"])

@@ -13,13 +13,13 @@ import pytest
 import sympy as sp
 
 import servodae
-from servodae import _formulation, _methods
-from servodae._errors import SplitError
-from servodae._formulation import Formulation
-from servodae._integrators import get_method
-from servodae._jet import derivative
-from servodae._projection import compare_projection, projection_blocks, projection_form
-from servodae._reduction import minimal_form
+from servodae import formulations as _formulation, solving as _methods
+from servodae.errors import SplitError
+from servodae.formulations import Formulation
+from servodae.integrators.base import get_method
+from servodae.symbolic.jets import derivative
+from servodae.reductions.projection import compare_projection, projection_blocks, projection_form
+from servodae.reductions.extension import minimal_form
 
 PLANAR_DTS = (0.05, 0.025, 0.0125, 0.00625)
 ROTARY_DTS = (1.0, 0.5, 0.25, 0.125)

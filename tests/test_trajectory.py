@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from servodae._errors import DimensionError, TrajectorySmoothnessError
-from servodae._trajectory import (
+from servodae.errors import DimensionError, TrajectorySmoothnessError
+from servodae.trajectories.core import (
     ANALYTIC,
     PiecewisePolynomial,
     from_samples,

@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 import servodae
 from servodae import Solution
-from servodae._jet import derivative
-from servodae._verify import INTERPOLATIONS, Verification, forward_model, verify
+from servodae.symbolic.jets import derivative
+from servodae.verification import INTERPOLATIONS, Verification, forward_model, verify
 
 FLAT_TOL = 1e-6  # m
 from _strategies import PROPERTY, SLOW_PLANAR  # noqa: E402

@@ -23,7 +23,7 @@ by minimal extension for the inverse dynamics simulation of cranes"):
 70.0
 """
 
-from ._errors import (
+from .errors import (
     AssumptionError,
     ConvergenceError,
     DimensionError,
@@ -35,10 +35,10 @@ from ._errors import (
     SplitError,
     TrajectorySmoothnessError,
 )
-from ._jet import derivative, diff_t, symbol
-from ._model import Condition, CraneProblem, ServoProblem, lagrange_equations
-from ._dae import DAE, Equation
-from ._reduction import (
+from .symbolic.jets import derivative, diff_t, symbol
+from .problems.model import Condition, CraneProblem, ServoProblem, lagrange_equations
+from .symbolic.dae import DAE, Equation
+from .reductions.extension import (
     crane_blocks,
     extend,
     extended_form,
@@ -50,15 +50,15 @@ from ._reduction import (
     minimal_index5_form,
     redundant_form,
 )
-from ._trajectory import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
-from ._formulation import FlatReference, formulation
-from ._integrators import BDF, BackwardEuler, RadauIIA
-from ._solution import Solution
-from ._verify import Verification, verify
-from ._feasibility import check_feasibility
-from ._analysis import Assumption1Report, Realization, analyze, check_assumption1, differentiation_index, realization
-from ._projection import compare_projection, projection_form
-from ._methods import METHOD_SPECS, flat_solution, solve
+from .trajectories.core import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
+from .formulations import FlatReference, formulation
+from .integrators.base import BDF, BackwardEuler, RadauIIA
+from .solution import Solution
+from .verification import Verification, verify
+from .analysis.feasibility import check_feasibility
+from .analysis.index import Assumption1Report, Realization, analyze, check_assumption1, differentiation_index, realization
+from .reductions.projection import compare_projection, projection_form
+from .solving import METHOD_SPECS, flat_solution, solve
 from . import models
 
 __version__ = "0.1.0"

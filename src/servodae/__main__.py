@@ -1,5 +1,5 @@
 """``python -m servodae`` is the ``servodae`` command."""
 
-from ._cli import main
+from .cli.main import main
 
 raise SystemExit(main())

@@ -2,7 +2,7 @@
 
 Backend choice (measured, see ``bench/README.md``): Numba.  The generated
 module holds the residual and its two Jacobians with common subexpressions
-eliminated (``sympy.cse``) *and* the time loops of ``_loops.py``, so Numba
+eliminated (``sympy.cse``) *and* the time loops of ``loops.py``, so Numba
 inlines the kernels into the loops and a whole fixed-step integration runs
 as one compiled call.  Against CasADi's JIT the same Newton iteration was as
 fast or faster per step (the kernels are a few hundred flops and the
@@ -36,8 +36,8 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ._dae import DAE
-from ._jet import derivative, order_of, symbol
+from ..symbolic.dae import DAE
+from ..symbolic.jets import derivative, order_of, symbol
 
 __all__ = ["Kernels", "compile_dae", "cache_dir"]
 
@@ -180,7 +180,7 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
         )
     )
     parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par"))))
-    loops = (Path(__file__).parent / "_loops.py").read_text()
+    loops = (Path(__file__).parent / "loops.py").read_text()
     parts.append(loops.split('"""', 2)[2])  # drop the template's docstring
     return "\n\n\n".join(parts) + "\n"
 
@@ -298,7 +298,7 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
             repr([sp.srepr(e) for e in cond_exprs]),
             repr([s.name for s in dae.problem.gamma_symbols]),
             repr([s.name for s in dae.problem.param_symbols]),
-            (Path(__file__).parent / "_loops.py").read_text(),
+            (Path(__file__).parent / "loops.py").read_text(),
             Path(__file__).read_text(),
         ]
     )

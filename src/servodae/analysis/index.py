@@ -29,12 +29,12 @@ from typing import Mapping
 import numpy as np
 import sympy as sp
 
-from ._dae import DAE
-from ._errors import AssumptionError, InfeasibleTrajectoryError, ModelError, SplitError
-from ._lambdify import matrix_function as _matrix_function
-from ._lambdify import pretty as _pretty
-from ._jet import base_of, derivative, order_of
-from ._model import CraneProblem, ServoProblem
+from ..symbolic.dae import DAE
+from ..errors import AssumptionError, InfeasibleTrajectoryError, ModelError, SplitError
+from ..symbolic.lambdify import matrix_function as _matrix_function
+from ..symbolic.lambdify import pretty as _pretty
+from ..symbolic.jets import base_of, derivative, order_of
+from ..problems.model import CraneProblem, ServoProblem
 
 __all__ = [
     "Realization",
@@ -343,7 +343,7 @@ def differentiation_index(dae_or_problem: DAE | CraneProblem | ServoProblem, max
     >>> differentiation_index(servodae.redundant_form(servodae.models.planar()))
     3
     """
-    from ._reduction import index5_form, minimal_index5_form
+    from ..reductions.extension import index5_form, minimal_index5_form
 
     if isinstance(dae_or_problem, CraneProblem):
         dae = index5_form(dae_or_problem)
@@ -447,7 +447,7 @@ def _servo_blocks(problem):
         M = D.T * problem.M.xreplace(dict(zip(problem.q, phi))) * D
         return list(mu), M, D.T * BT.xreplace(dict(zip(problem.q, phi))), D[k:, :], None
     # null-space basis N of G: q' = N w; P = S N (N^T M N)^-1 N^T B^T does not depend on the basis
-    from ._reduction import null_space_basis, sample_point
+    from ..reductions.extension import null_space_basis, sample_point
 
     N = null_space_basis(problem.G, sample_point(problem, problem.q))
     S = sp.Matrix.hstack(sp.zeros(problem.a, k), sp.eye(problem.a)) * N
@@ -710,8 +710,8 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     >>> check_assumption1(servodae.models.planar()).ok
     True
     """
-    from ._formulation import FlatReference
-    from ._reduction import crane_blocks
+    from ..formulations import FlatReference
+    from ..reductions.extension import crane_blocks
 
     if crane.reference is None:
         raise ModelError(f"problem {crane.name!r} has no reference trajectory; set one with with_reference()")
@@ -910,8 +910,8 @@ def analyze(crane: CraneProblem) -> str:
     >>> print(analyze(servodae.models.planar()))  # doctest: +ELLIPSIS
     planar: ...
     """
-    from ._formulation import formulation
-    from ._reduction import index5_form, redundant_form
+    from ..formulations import formulation
+    from ..reductions.extension import index5_form, redundant_form
 
     lines = [f"{crane.name}: {crane.description}" if crane.description else crane.name]
     lines.append(

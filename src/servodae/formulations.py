@@ -18,14 +18,14 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from ._codegen import _atomic_write, cache_dir, compile_dae, load_kernels
-from ._dae import DAE
-from ._errors import ConvergenceError, InfeasibleTrajectoryError, ModelError
-from ._jet import derivative, symbol
-from ._lambdify import matrix_function as _matrix_function
-from ._model import CraneProblem, ServoProblem
-from . import _projection as P
-from . import _reduction as R
+from .codegen.kernels import _atomic_write, cache_dir, compile_dae, load_kernels
+from .symbolic.dae import DAE
+from .errors import ConvergenceError, InfeasibleTrajectoryError, ModelError
+from .symbolic.jets import derivative, symbol
+from .symbolic.lambdify import matrix_function as _matrix_function
+from .problems.model import CraneProblem, ServoProblem
+from .reductions import projection as P
+from .reductions import extension as R
 
 __all__ = ["Formulation", "FORMS", "formulation", "FlatReference"]
 
@@ -52,6 +52,10 @@ def formulation(crane: CraneProblem, name: str) -> "Formulation":
     return cache[name]
 
 
+#: The code a derivation depends on (a change in it invalidates the cache).
+DERIVATION_SOURCES = ("reductions", "problems", "symbolic", "codegen", "formulations.py")
+
+
 def _model_key(crane: CraneProblem, form: str) -> str:
     """Hash of everything a derivation depends on: the symbolic blocks, the
     names, the values that steer pivoting (initial guess, reference at t0)
@@ -66,8 +70,9 @@ def _model_key(crane: CraneProblem, form: str) -> str:
     parts.append(repr(sorted((k.name, round(v, 12)) for k, v in crane.initial_guess.items())))
     if crane.reference is not None:
         parts.append(repr(np.round(crane.reference_jets([crane.reference.t0])[0], 10).tolist()))
-    for f in ("_reduction.py", "_projection.py", "_model.py", "_formulation.py", "_codegen.py", "_loops.py", "_jet.py", "_dae.py"):
-        parts.append((here / f).read_text())
+    for sub in DERIVATION_SOURCES:
+        for f in sorted((here / sub).glob("*.py")) if (here / sub).is_dir() else [here / sub]:
+            parts.append(f.read_text())
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:20]
 
 
@@ -294,7 +299,7 @@ class FlatReference:
         else:
             mod.bdf_run(np.array([1.0, -1.0]), 1.0, self._guess()[None, :], gam, crane.param_values(), 1e-12, 30, Y, info, finfo, stats)
         if info[0] != 0:
-            from ._feasibility import check_feasibility
+            from .analysis.feasibility import check_feasibility
 
             check_feasibility(crane, reference_only=True)  # the clearer message, if it applies
             _raise(self.form, info, finfo, grid, "flat reference (13a)-(13d)")

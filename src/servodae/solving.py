@@ -12,7 +12,7 @@ __all__ = ["MethodSpec", "METHOD_SPECS", "solve", "flat_solution"]
 @dataclass(frozen=True)
 class MethodSpec:
     name: str
-    integrator: str  # key of servodae._integrators.METHODS, or "flat"
+    integrator: str  # key of servodae.integrators.METHODS, or "flat"
     form: str  # key of servodae._formulation.FORMS
     description: str
 
@@ -46,8 +46,8 @@ def flat_solution(problem, t):
     """The flat reference at times ``t`` as a :class:`Solution`."""
     import numpy as np
 
-    from ._formulation import FlatReference, formulation
-    from ._solution import Solution
+    from .formulations import FlatReference, formulation
+    from .solution import Solution
 
     flat = FlatReference(problem)
     vals = flat(np.asarray(t, dtype=float))
@@ -80,14 +80,14 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
     >>> round(sol.errors()["F_t"], 1)
     70.0
     """
-    from ._errors import ConvergenceError
-    from ._integrators import get_method, time_grid
+    from .errors import ConvergenceError
+    from .integrators.base import get_method, time_grid
 
     if method not in METHOD_SPECS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
     spec = METHOD_SPECS[method]
     grid = time_grid(problem.reference, dt, t_end)  # checks dt and t_end first
-    from ._feasibility import check_feasibility
+    from .analysis.feasibility import check_feasibility
 
     # cheap checks on the reference alone (cable tension, smoothness, masses)
     # give the right message before Newton could wander to the mirror branch

@@ -22,9 +22,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ._errors import InconsistentInitialValuesError
-from ._formulation import FlatReference, Formulation, _raise, formulation
-from ._model import CraneProblem
+from ..errors import InconsistentInitialValuesError
+from ..formulations import FlatReference, Formulation, _raise, formulation
+from ..problems.model import CraneProblem
 
 __all__ = ["Integrator", "BDF", "BackwardEuler", "RadauIIA", "METHODS", "get_method"]
 
@@ -114,7 +114,7 @@ class Integrator:
         -------
         Solution
         """
-        from ._solution import Solution
+        from ..solution import Solution
 
         t = time_grid(crane.reference, dt, t_end)
         f = formulation(crane, form) if isinstance(form, str) else form

@@ -12,9 +12,9 @@ What is regenerated (seed Sects. 6.4 and 7.4):
   relative max-norm errors of controls, crane velocities and positions
   against the flat reference over halved step sizes, with fitted orders;
 * when the modules are present: the round-trip check
-  (:mod:`servodae._verify`), the projection comparison
-  (:mod:`servodae._projection`) and the analysis of Assumption 1
-  (:mod:`servodae._analysis`).
+  (:mod:`servodae.verification`), the projection comparison
+  (:mod:`servodae.reductions.projection`) and the analysis of Assumption 1
+  (:mod:`servodae.analysis.index`).
 
 Everything goes into one directory: ``index.html``, ``fig/*.png``,
 ``anim/*.gif``, ``csv/*.csv`` (every curve of every figure).  The directory
@@ -177,7 +177,7 @@ def relative_errors(sol, crane) -> dict[str, float]:
 
 def write_text(path, text: str) -> Path:
     """Write ``text`` atomically."""
-    from ._plotting import atomic_path
+    from .plotting import atomic_path
 
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
@@ -198,13 +198,13 @@ def write_table_csv(path, rows: Sequence[dict]) -> Path:
 
 
 def write_columns_csv(path, columns: dict) -> Path:
-    """Numeric columns via :func:`servodae._solution.write_csv` (atomic), with
+    """Numeric columns via :func:`servodae.solution.write_csv` (atomic), with
     the usual file permissions."""
-    from ._solution import write_csv
+    from ..solution import write_csv
 
     p = write_csv(path, columns)
     with contextlib.suppress(OSError):
-        from ._plotting import _umask
+        from .plotting import _umask
 
         os.chmod(p, 0o666 & ~_umask())
     return p
@@ -270,9 +270,9 @@ class _Builder:
             conv_methods = list(QUICK_METHODS)
         else:
             conv_methods = [m for m in servodae.METHOD_SPECS if m != "flat"]
-        from ._analysis import analyze as _analyze
-        from ._projection import compare_projection
-        from ._verify import verify
+        from ..analysis.index import analyze as _analyze
+        from ..reductions.projection import compare_projection
+        from ..verification import verify
 
         analyze = None if self.quick else _analyze
         compare = None if self.quick else compare_projection
@@ -334,7 +334,7 @@ class _Builder:
         self.num[(st.name, method, dt)] = (sol, seconds)
 
     def compare_figures(self, st: Study, sec: Section, methods: Sequence[str]) -> None:
-        from . import _plotting as P
+        from . import plotting as P
 
         crane = self.cranes[st.name]
         fine = self.fine[st.name]
@@ -361,7 +361,7 @@ class _Builder:
                 )
 
     def _comparison_caption(self, st: Study, method: str, dt: float) -> str:
-        from ._plotting import comparison_panels, unit
+        from .plotting import comparison_panels, unit
         import servodae
 
         crane = self.cranes[st.name]
@@ -396,7 +396,7 @@ class _Builder:
         return text + "."
 
     def snapshots(self, st: Study, sec: Section) -> None:
-        from . import _plotting as P
+        from . import plotting as P
 
         crane = self.cranes[st.name]
         fine = self.fine[st.name]
@@ -427,7 +427,7 @@ class _Builder:
         sec.figures.append(Figure(f"fig/{name}.png", cap, [f"csv/{st.name}_ref.csv"], paper=f"seed Fig. {st.snapshot_figure}"))
 
     def animation(self, st: Study, sec: Section) -> None:
-        from . import _plotting as P
+        from . import plotting as P
 
         crane = self.cranes[st.name]
         fine = self.fine[st.name]
@@ -480,7 +480,7 @@ class _Builder:
 
     def convergence(self, st: Study, method: str) -> None:
         import servodae
-        from ._integrators import METHODS
+        from ..integrators.base import METHODS
 
         crane = self.cranes[st.name]
         res = self.conv.setdefault(st.name, {})
@@ -504,7 +504,7 @@ class _Builder:
         declared = {}
         index = None
         with contextlib.suppress(Exception):
-            from ._formulation import formulation
+            from ..formulations import formulation
 
             index = formulation(crane, spec.form).dae.index
         if spec.integrator in METHODS and index == 3:  # the declared orders are for index-3 DAEs
@@ -524,7 +524,7 @@ class _Builder:
         write_columns_csv(self.root / "csv" / f"convergence_{st.name}_{method}.csv", cols)
 
     def convergence_figure(self, st: Study, sec: Section) -> None:
-        from . import _plotting as P
+        from . import plotting as P
 
         res = self.conv[st.name]
         name = f"convergence_{st.name}"
@@ -601,7 +601,7 @@ class _Builder:
             "left out; round-off: the error is at machine precision for every dt). The second column measures the controls only after the initial layer "
             "t0 + T/6 (T the length of the maneuver), where multistep methods are allowed to lose an order "
             "(Brenan, Campbell, Petzold, Thm. 3.2.2). Declared orders are those of the integrator on an index-3 DAE "
-            "(servodae._integrators); they do not apply to the unreduced index-5 forms. Run times exclude the "
+            "(servodae.integrators); they do not apply to the unreduced index-5 forms. Run times exclude the "
             "one-time symbolic derivation and compilation.</p>"
             f"<table>{head}{''.join(body)}</table>"
         )
@@ -743,7 +743,7 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
             fn()
             bar.advance()
         bar.step("index.html")
-        from ._codegen import cache_dir
+        from ..codegen.kernels import cache_dir
 
         cold = f"compiled kernels cached in {cache_dir()}."
         builder.write_html(time.perf_counter() - t_start, cold)
@@ -763,6 +763,6 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
 
 
 def _umask() -> int:
-    from ._plotting import _umask as u
+    from .plotting import _umask as u
 
     return u()

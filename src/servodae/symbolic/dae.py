@@ -15,8 +15,8 @@ from typing import Any
 
 import sympy as sp
 
-from ._errors import ModelError
-from ._jet import derivative
+from ..errors import ModelError
+from .jets import derivative
 
 __all__ = ["Equation", "DAE"]
 

@@ -82,7 +82,7 @@ class Solution:
     def reference(self) -> dict[str, np.ndarray]:
         """The flat (exact) solution at the same times, by name."""
         if self._ref is None:
-            from ._formulation import FlatReference
+            from .formulations import FlatReference
 
             flat = FlatReference(self.problem)
             ref = flat(self.t)
@@ -101,7 +101,7 @@ class Solution:
         """Max residuals of the constraints on position level ``(13b)``
         (``g(p, gamma) = 0``, ``z_bar = 0``) and of the hidden constraints on
         velocity level ``(13c)``, evaluated with this solution's ``p, p'``."""
-        from ._formulation import formulation
+        from .formulations import formulation
 
         flat = formulation(self.problem, "flat")
         c = self.problem
@@ -142,7 +142,7 @@ def _minimal_reference(sol: Solution, ref: dict) -> dict:
     """Minimal coordinates of the reference by Gauss-Newton on ``phi(mu) = q``,
     vectorized over time and started from the numerical solution where it
     has them (so the branch is the one the solver followed)."""
-    from ._formulation import _lambdified
+    from .formulations import _lambdified
 
     crane = sol.problem
     mu, _ = crane.minimal
@@ -162,7 +162,7 @@ def _minimal_reference(sol: Solution, ref: dict) -> dict:
             break
     r = f_phi(*M, *Z)[:, :, 0].T - Q
     if not np.all(np.abs(r) <= 1e-8 * (1 + np.max(np.abs(Q)))):
-        from ._errors import ModelError
+        from .errors import ModelError
 
         raise ModelError(
             f"minimal coordinates of the reference: phi(mu) = q not solved (residual {np.nanmax(np.abs(r)):.3g}); "

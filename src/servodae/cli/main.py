@@ -105,7 +105,7 @@ def _terminal_width() -> int:
 
 # -- models ------------------------------------------------------------------------------
 def _catalogue():
-    from .models import CATALOGUE
+    from ..models import CATALOGUE
 
     return CATALOGUE
 
@@ -170,8 +170,8 @@ def _line_in(exc: BaseException, path: Path) -> str:
 
 
 def _load_file(path: Path):
-    from ._errors import ServoDAEError
-    from ._model import CraneProblem
+    from ..errors import ServoDAEError
+    from ..problems.model import CraneProblem
 
     try:
         source = path.read_text(encoding="utf-8")
@@ -227,7 +227,7 @@ def _check_feasibility(crane) -> None:
     """The full feasibility check before solving (cable, rope, Assumption 1
     with its condition-number limit, smoothness), so no output is written
     for a maneuver the crane cannot follow."""
-    from ._feasibility import check_feasibility
+    from ..analysis.feasibility import check_feasibility
 
     check_feasibility(crane)
 
@@ -267,7 +267,7 @@ def _csv_text(columns: dict) -> str:
 
 
 def _fmt_err(crane, name: str, v: float) -> str:
-    from ._plotting import unit
+    from ..report.plotting import unit
 
     u = unit(crane, name)
     return f"{name} {v:.3g}{' ' + u if u else ''}"
@@ -275,7 +275,7 @@ def _fmt_err(crane, name: str, v: float) -> str:
 
 # -- subcommands -------------------------------------------------------------------------
 def cmd_reproduce(args) -> int:
-    from ._report import reproduce
+    from ..report.html import reproduce
 
     index, seconds = reproduce(args.out, quick=args.quick, progress=not args.no_progress)
     print(f"wrote {index} in {seconds:.1f} s; open it in a browser")
@@ -284,14 +284,14 @@ def cmd_reproduce(args) -> int:
 
 def cmd_solve(args) -> int:
     import servodae
-    from ._methods import METHOD_SPECS
-    from ._plotting import atomic_path
+    from ..solving import METHOD_SPECS
+    from ..report.plotting import atomic_path
 
     if args.method not in METHOD_SPECS:
         raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
     _check_output(args.out, "--out")
     _check_output(args.plot, "--plot", (".png", ".svg", ".pdf"))
-    from ._verify import verify
+    from ..verification import verify
     crane = _model_from_args(args)
     _check_feasibility(crane)
     sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end)
@@ -320,7 +320,7 @@ def cmd_solve(args) -> int:
             tmp = stack.enter_context(atomic_path(args.out))
             sol.to_csv(tmp)
         if args.plot:
-            from ._plotting import plot_comparison
+            from ..report.plotting import plot_comparison
 
             ref = None
             if spec.integrator != "flat":
@@ -358,7 +358,7 @@ def _fine_grid(t):
 
 
 def cmd_analyze(args) -> int:
-    from ._formulation import FORMS
+    from ..formulations import FORMS
 
     forms = [f.strip() for f in args.forms.split(",") if f.strip()]
     bad = [f for f in forms if f not in FORMS]
@@ -366,7 +366,7 @@ def cmd_analyze(args) -> int:
         raise UserError(f"unknown form {bad[0]!r} for --forms; choose from {', '.join(FORMS)}")
     crane = _model_from_args(args)
     out = []
-    from ._analysis import analyze
+    from ..analysis.index import analyze
 
     out.append(analyze(crane).rstrip())
     tty = sys.stderr.isatty()
@@ -390,8 +390,8 @@ def cmd_analyze(args) -> int:
 
 def cmd_animate(args) -> int:
     import servodae
-    from ._methods import METHOD_SPECS
-    from ._plotting import animate, animation_formats
+    from ..solving import METHOD_SPECS
+    from ..report.plotting import animate, animation_formats
 
     formats = animation_formats()
     if Path(args.out).suffix.lower() not in formats:
@@ -483,7 +483,7 @@ def _add_maneuver(p) -> None:
 
 
 def _methods_epilog() -> str:
-    from ._methods import METHOD_SPECS
+    from ..solving import METHOD_SPECS
 
     lines = ["methods (--method):"]
     for name, spec in METHOD_SPECS.items():
@@ -493,7 +493,7 @@ def _methods_epilog() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description=DESCRIPTION, epilog=EXAMPLES, formatter_class=_Formatter)
-    from . import __version__
+    from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"servodae {__version__}")
     sub = parser.add_subparsers(dest="command", title="commands", metavar="COMMAND", parser_class=_Parser)
@@ -595,7 +595,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "fps", 1) <= 0 or getattr(args, "frames", 2) < 2:
         print(f"{PROG} {args.command}: error: --fps must be positive and --frames at least 2", file=sys.stderr)
         return EXIT_USAGE
-    from ._errors import ServoDAEError
+    from ..errors import ServoDAEError
 
     try:
         return int(args.func(args) or 0)

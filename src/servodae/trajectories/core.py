@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from scipy.interpolate import BSpline
 
-from ._errors import DimensionError, ParameterError, TrajectorySmoothnessError
+from ..errors import DimensionError, ParameterError, TrajectorySmoothnessError
 
 __all__ = [
     "ANALYTIC",

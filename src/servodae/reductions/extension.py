@@ -31,10 +31,10 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from ._dae import DAE, Equation
-from ._errors import ModelError, SplitError
-from ._jet import derivative, diff_t, symbol, tidy
-from ._model import CraneProblem, ServoProblem
+from ..symbolic.dae import DAE, Equation
+from ..errors import ModelError, SplitError
+from ..symbolic.jets import derivative, diff_t, symbol, tidy
+from ..problems.model import CraneProblem, ServoProblem
 
 __all__ = [
     "extend",

@@ -74,11 +74,11 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from ._dae import DAE, Equation
-from ._errors import SplitError
-from ._jet import derivative, diff_t
-from ._model import CraneProblem, ServoProblem
-from ._reduction import _minimal_split, pivot_split, sample_point
+from ..symbolic.dae import DAE, Equation
+from ..errors import SplitError
+from ..symbolic.jets import derivative, diff_t
+from ..problems.model import CraneProblem, ServoProblem
+from .extension import _minimal_split, pivot_split, sample_point
 
 __all__ = ["projection_blocks", "projection_form", "compare_projection"]
 
@@ -96,7 +96,7 @@ def _null_space(A: sp.Matrix, pivots: Sequence[int]) -> sp.Matrix:
     ``A[:, pivots]`` must be nonsingular.  Column ``j`` is ``-e_j`` on the
     free columns and ``A_b^-1 A_j`` on the pivots, scaled by the lcm of its
     denominators; then ``A N = 0``.  The same construction as
-    :func:`servodae._reduction.null_space_basis`, with the denominators
+    :func:`servodae.reductions.extension.null_space_basis`, with the denominators
     cleared per column instead of by ``det A_b``.
     """
     k, n = A.shape
@@ -152,7 +152,7 @@ def projection_blocks(servo: ServoProblem, split: Sequence[sp.Symbol] | None = N
     Examples
     --------
     >>> import servodae
-    >>> from servodae._projection import projection_blocks
+    >>> from servodae.reductions.projection import projection_blocks
     >>> crane = servodae.models.planar()
     >>> projection_blocks(crane.to_minimal(), split=crane.minimal_split)["D"].T
     Matrix([[-l, l*sin(phi), cos(phi)]])
@@ -226,7 +226,7 @@ def projection_form(servo: ServoProblem, split: Sequence[sp.Symbol] | None = Non
     Examples
     --------
     >>> import servodae
-    >>> from servodae._projection import projection_form
+    >>> from servodae.reductions.projection import projection_form
     >>> crane = servodae.models.planar()
     >>> dae = projection_form(crane.to_minimal(), split=crane.minimal_split)
     >>> len(dae.equations), dae.index, [e.label for e in dae.equations]
@@ -297,14 +297,14 @@ def compare_projection(
     Examples
     --------
     >>> import servodae
-    >>> from servodae._projection import compare_projection
+    >>> from servodae.reductions.projection import compare_projection
     >>> rows = compare_projection(servodae.models.planar(), [0.1], repeat=1)
     >>> [(r["form"], r["equations"], round(r["err_F_t"], 1)) for r in rows]
     [('minimal', 9, 70.0), ('projection', 5, 70.0)]
     """
-    from ._formulation import FORMS, Formulation, formulation
-    from ._integrators import get_method
-    from ._reduction import minimal_form
+    from ..formulations import FORMS, Formulation, formulation
+    from ..integrators.base import get_method
+    from .extension import minimal_form
 
     if servo is None and {"minimal", "projection"} <= set(FORMS):
         # registered forms: disk-cached, no symbolic work in a second process

@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from ._jet import base_of, order_of
+from .jets import base_of, order_of
 
 __all__ = ["matrix_function", "pretty"]
 

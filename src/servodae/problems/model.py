@@ -23,8 +23,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import sympy as sp
 
-from ._errors import DimensionError, ModelError, ParameterError
-from ._jet import derivative, diff_t, symbol, tidy
+from ..errors import DimensionError, ModelError, ParameterError
+from ..symbolic.jets import derivative, diff_t, symbol, tidy
 
 __all__ = [
     "Condition",

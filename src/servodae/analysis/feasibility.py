@@ -49,10 +49,10 @@ from typing import Callable, Sequence
 import numpy as np
 import sympy as sp
 
-from ._errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError, ServoDAEError
-from ._lambdify import pretty as _pretty
-from ._jet import derivative
-from ._model import GAMMA_ORDER, Condition, CraneProblem
+from ..errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError, ServoDAEError
+from ..symbolic.lambdify import pretty as _pretty
+from ..symbolic.jets import derivative
+from ..problems.model import GAMMA_ORDER, Condition, CraneProblem
 
 __all__ = ["check_feasibility", "DetFactor", "det_factors"]
 
@@ -125,7 +125,7 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
     >>> [(f.text, f.reference_only) for f in det_factors(servodae.models.planar())]
     [('l', False), ("g + z''_d", True)]
     """
-    from ._reduction import crane_blocks
+    from ..reductions.extension import crane_blocks
 
     H = crane_blocks(crane)["H_bar"]
     if H.rows != H.cols:
@@ -311,7 +311,7 @@ def _flat_along(crane: CraneProblem, t: np.ndarray, jets: np.ndarray) -> dict:
     """The flat solution (13) at ``t`` (its own condition checks raise
     InfeasibleTrajectoryError); a breakdown of Newton's method is explained
     by the quantity that was going to zero."""
-    from ._formulation import FlatReference
+    from ..formulations import FlatReference
 
     flat = FlatReference(crane)
     try:
@@ -336,7 +336,7 @@ def _check_conditions(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals
 def _check_assumption1(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals: dict, cond_limit: float) -> None:
     """Light check of Assumption 1 along the flat solution: full rank of ``G2``
     and ``H_bar`` (8), condition number of ``P_bar`` (9)."""
-    from ._reduction import crane_blocks
+    from ..reductions.extension import crane_blocks
 
     blocks = crane_blocks(crane)
     for name, eq in (("G2", "(2a)"), ("H_bar", "(8)")):
@@ -423,7 +423,7 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = 1e
     >>> check_feasibility(servodae.models.planar(start=(0, -1), end=(0, -9), tf=1))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    servodae._errors.InfeasibleTrajectoryError: cable force lambda*l would turn negative at t = 0.093 s: g + z''_d = ...
+    servodae.errors.InfeasibleTrajectoryError: cable force lambda*l would turn negative at t = 0.093 s: g + z''_d = ...
     """
     if not isinstance(crane, CraneProblem):
         raise ModelError(f"check_feasibility needs a CraneProblem, got {type(crane).__name__}")

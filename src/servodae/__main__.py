@@ -1,5 +1,5 @@
 """``python -m servodae`` is the ``servodae`` command."""
 
-from .cli.main import main
+from .cli import main
 
 raise SystemExit(main())

@@ -69,6 +69,7 @@ def test_flat_round_trip_planar_random(x0, z0, x1, z1, tf):
     tf=st.floats(10, 25),
 )
 @example(r0=3.0, a0=0.0, z0=-2.0, r1=3.0, a1=0.0, z1=-2.0, tf=13.294371800914776)  # t0 + 20 dt ends after tf
+@example(r0=3.0, a0=0.0, z0=-2.0, r1=2.5, a1=2.225073858507e-311, z1=-2.0, tf=16.0)  # a subnormal displacement is not a jump
 def test_flat_round_trip_rotary_random(r0, a0, z0, r1, a1, z1, tf):
     # start and end at x >= 1.35 m: the straight path keeps clear of the slewing axis
     start = (r0 * np.cos(a0), r0 * np.sin(a0), z0)

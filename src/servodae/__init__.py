@@ -35,9 +35,9 @@ from .errors import (
     SplitError,
     TrajectorySmoothnessError,
 )
-from .symbolic.jets import derivative, diff_t, symbol
-from .problems.model import Condition, CraneProblem, ServoProblem, lagrange_equations
-from .symbolic.dae import DAE, Equation
+from .symbolic import derivative, diff_t, symbol
+from .problems import Condition, CraneProblem, ServoProblem, lagrange_equations
+from .symbolic import DAE, Equation
 from .reductions.extension import (
     crane_blocks,
     extend,
@@ -50,8 +50,9 @@ from .reductions.extension import (
     minimal_index5_form,
     redundant_form,
 )
-from .trajectories.core import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
-from .formulations import FlatReference, formulation
+from .trajectories import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
+from .formulations import formulation
+from .reference import FlatReference
 from .integrators.base import BDF, BackwardEuler, RadauIIA
 from .solution import Solution
 from .verification import Verification, verify

@@ -82,7 +82,7 @@ class Solution:
     def reference(self) -> dict[str, np.ndarray]:
         """The flat (exact) solution at the same times, by name."""
         if self._ref is None:
-            from .formulations import FlatReference
+            from .reference import FlatReference
 
             flat = FlatReference(self.problem)
             ref = flat(self.t)
@@ -142,7 +142,7 @@ def _minimal_reference(sol: Solution, ref: dict) -> dict:
     """Minimal coordinates of the reference by Gauss-Newton on ``phi(mu) = q``,
     vectorized over time and started from the numerical solution where it
     has them (so the branch is the one the solver followed)."""
-    from .formulations import _lambdified
+    from .reference import _lambdified
 
     crane = sol.problem
     mu, _ = crane.minimal

@@ -46,7 +46,8 @@ def flat_solution(problem, t):
     """The flat reference at times ``t`` as a :class:`Solution`."""
     import numpy as np
 
-    from .formulations import FlatReference, formulation
+    from .formulations import formulation
+    from .reference import FlatReference
     from .solution import Solution
 
     flat = FlatReference(problem)

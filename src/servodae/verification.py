@@ -60,8 +60,8 @@ import numpy as np
 import sympy as sp
 
 from .errors import ConvergenceError, ModelError
-from .symbolic.jets import derivative
-from .problems.model import CraneProblem
+from .symbolic import derivative
+from .problems import CraneProblem
 
 __all__ = ["Verification", "verify", "INTERPOLATIONS"]
 
@@ -184,7 +184,7 @@ def _exact_segments(crane: CraneProblem, t0: float, t1: float) -> list[_Segment]
     """The flat control as a function: quintic splines of a fine flat sample,
     one per smooth piece of gamma, refined until the midpoint error is below
     ``_EXACT_RTOL`` of each control's size."""
-    from .formulations import FlatReference
+    from .reference import FlatReference
 
     flat = FlatReference(crane)
     names = [s.name for s in crane.u]
@@ -396,7 +396,7 @@ def verify(
     >>> servodae.verify(sol).max_deviation < 1e-6
     True
     """
-    from .formulations import FlatReference
+    from .reference import FlatReference
 
     crane = solution.problem
     if crane.reference is None:

@@ -50,9 +50,9 @@ import numpy as np
 import sympy as sp
 
 from ..errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError, ServoDAEError
-from ..symbolic.lambdify import pretty as _pretty
-from ..symbolic.jets import derivative
-from ..problems.model import GAMMA_ORDER, Condition, CraneProblem
+from ..symbolic import pretty as _pretty
+from ..symbolic import derivative
+from ..problems import GAMMA_ORDER, Condition, CraneProblem
 
 __all__ = ["check_feasibility", "DetFactor", "det_factors"]
 
@@ -311,7 +311,7 @@ def _flat_along(crane: CraneProblem, t: np.ndarray, jets: np.ndarray) -> dict:
     """The flat solution (13) at ``t`` (its own condition checks raise
     InfeasibleTrajectoryError); a breakdown of Newton's method is explained
     by the quantity that was going to zero."""
-    from ..formulations import FlatReference
+    from ..reference import FlatReference
 
     flat = FlatReference(crane)
     try:

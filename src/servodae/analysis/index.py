@@ -29,12 +29,12 @@ from typing import Mapping
 import numpy as np
 import sympy as sp
 
-from ..symbolic.dae import DAE
+from ..symbolic import DAE
 from ..errors import AssumptionError, InfeasibleTrajectoryError, ModelError, SplitError
-from ..symbolic.lambdify import matrix_function as _matrix_function
-from ..symbolic.lambdify import pretty as _pretty
-from ..symbolic.jets import base_of, derivative, order_of
-from ..problems.model import CraneProblem, ServoProblem
+from ..symbolic import matrix_function as _matrix_function
+from ..symbolic import pretty as _pretty
+from ..symbolic import base_of, derivative, order_of
+from ..problems import CraneProblem, ServoProblem
 
 __all__ = [
     "Realization",
@@ -710,7 +710,7 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     >>> check_assumption1(servodae.models.planar()).ok
     True
     """
-    from ..formulations import FlatReference
+    from ..reference import FlatReference
     from ..reductions.extension import crane_blocks
 
     if crane.reference is None:

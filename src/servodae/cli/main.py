@@ -171,7 +171,7 @@ def _line_in(exc: BaseException, path: Path) -> str:
 
 def _load_file(path: Path):
     from ..errors import ServoDAEError
-    from ..problems.model import CraneProblem
+    from ..problems import CraneProblem
 
     try:
         source = path.read_text(encoding="utf-8")

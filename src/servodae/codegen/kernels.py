@@ -36,8 +36,8 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ..symbolic.dae import DAE
-from ..symbolic.jets import derivative, order_of, symbol
+from ..symbolic import DAE
+from ..symbolic import derivative, order_of, symbol
 
 __all__ = ["Kernels", "compile_dae", "cache_dir"]
 

@@ -23,8 +23,9 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import InconsistentInitialValuesError
-from ..formulations import FlatReference, Formulation, _raise, formulation
-from ..problems.model import CraneProblem
+from ..formulations import Formulation, formulation
+from ..reference import FlatReference, _raise
+from ..problems import CraneProblem
 
 __all__ = ["Integrator", "BDF", "BackwardEuler", "RadauIIA", "METHODS", "get_method"]
 

@@ -13,9 +13,9 @@ from typing import Callable
 
 import sympy as sp
 
-from ..symbolic.jets import derivative as _d
-from ..symbolic.jets import symbol as _s
-from ..problems.model import Condition, CraneProblem
+from ..symbolic import derivative as _d
+from ..symbolic import symbol as _s
+from ..problems import Condition, CraneProblem
 
 __all__ = ["planar", "rotary", "get", "CATALOGUE"]
 
@@ -43,7 +43,7 @@ def planar(
     ``m_t = 10, m = 100, J = 0.1, r = 0.1, g = 9.81``, rest-to-rest maneuver
     (28)-(29) from ``(0, -4)`` to ``(5, -1)`` in 3 s.
     """
-    from ..trajectories.core import rest_to_rest
+    from ..trajectories import rest_to_rest
 
     s, l, x, z = map(_s, "s l x z".split())
     m_t, m, J, r, g = map(_s, "m_t m J r g".split())
@@ -91,7 +91,7 @@ def rotary(
     ``(5, 0, -5)`` to ``(-2, 2, -2)`` in 20 s.  Minimal coordinates
     ``(phi, s, l, theta1, theta2)`` (31).
     """
-    from ..trajectories.core import rest_to_rest
+    from ..trajectories import rest_to_rest
 
     ph, s, l, x, y, z = map(_s, "phi s l x y z".split())
     th1, th2 = _s("theta1"), _s("theta2")

@@ -24,7 +24,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DimensionError, ModelError, ParameterError
-from ..symbolic.jets import derivative, diff_t, symbol, tidy
+from ..symbolic import derivative, diff_t, symbol, tidy
 
 __all__ = [
     "Condition",

@@ -31,10 +31,10 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from ..symbolic.dae import DAE, Equation
+from ..symbolic import DAE, Equation
 from ..errors import ModelError, SplitError
-from ..symbolic.jets import derivative, diff_t, symbol, tidy
-from ..problems.model import CraneProblem, ServoProblem
+from ..symbolic import derivative, diff_t, symbol, tidy
+from ..problems import CraneProblem, ServoProblem
 
 __all__ = [
     "extend",

@@ -74,10 +74,10 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from ..symbolic.dae import DAE, Equation
+from ..symbolic import DAE, Equation
 from ..errors import SplitError
-from ..symbolic.jets import derivative, diff_t
-from ..problems.model import CraneProblem, ServoProblem
+from ..symbolic import derivative, diff_t
+from ..problems import CraneProblem, ServoProblem
 from .extension import _minimal_split, pivot_split, sample_point
 
 __all__ = ["projection_blocks", "projection_form", "compare_projection"]

@@ -437,9 +437,12 @@ class PiecewisePolynomial(Trajectory):
         # "equal" or "zero".  The term scale stays meaningful where the derivative
         # itself vanishes (rest, cruise phase); the floor covers components whose
         # derivatives are pure round-off (a constant sampled by a spline).
+        # The floor is taken on the largest component: a component whose
+        # coefficients are round-off of the others (a displacement of 1e-311 m
+        # beside metres) must not be judged on its own, subnormal, scale.
         tolerance = [
             _RTOL_CONTINUITY * self._term_scale(j, pieces, widths)
-            + _roundoff_floor(magnitude, widths[:, None], self.degree, j)
+            + _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), widths[:, None], self.degree, j)
             for j in range(self.degree + 1)
         ]
         self.smoothness, self._jump = ANALYTIC, None

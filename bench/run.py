@@ -231,8 +231,8 @@ def print_table(rows: list[dict]) -> None:
         )
         if r.get("note"):
             print(f"{'':<26}  {r['note']}")
-    print(f"rel.diff: max over the unknowns (p, v, u, lambda) of |Y - Y_servodae| / max(1, max|Y_servodae|); "
-          f"check tolerance max(1e-8, 400 eps/dt^2)")
+    print("rel.diff: max over the unknowns (p, v, u, lambda) of |Y - Y_servodae| / max(1, max|Y_servodae|); "
+          "check tolerance max(1e-8, 400 eps/dt^2)")
 
 
 def fmt_s(s: float) -> str:
@@ -351,7 +351,6 @@ ev.register("numba:compile", L())
 import sympy as sp
 import servodae
 from servodae.codegen import kernels as C
-from servodae import formulations as F
 T1 = time.perf_counter()
 tm = {}
 def wrap(mod, name, label):
@@ -364,7 +363,15 @@ def wrap(mod, name, label):
     setattr(mod, name, g)
 wrap(sp, "cse", "sympy.cse (inside codegen)")
 wrap(C, "kernel_source", "codegen: Jacobians + cse + printing")
-F.FORMS = {k: (lambda f, k=k: (lambda c: (lambda t: (f(c), tm.__setitem__("derivation " + k, tm.get("derivation " + k, 0) + time.perf_counter() - t))[0])(time.perf_counter())))(v) for k, v in F.FORMS.items()}
+import dataclasses
+from servodae.reductions import REDUCTIONS
+def timed_build(red):
+    def build(c, f=red.build, k=red.name):
+        t = time.perf_counter()
+        try: return f(c)
+        finally: tm["derivation " + k] = tm.get("derivation " + k, 0) + time.perf_counter() - t
+    return dataclasses.replace(red, build=build)
+for k in list(REDUCTIONS): REDUCTIONS[k] = timed_build(REDUCTIONS[k])
 try:
     from servodae.cli.main import main
     sys.argv = ["servodae", "solve", "rotary", "--method", "be-redundant", "--dt", "1e-3", "--out", sys.argv[1]]

@@ -10,7 +10,8 @@ import pytest
 
 import servodae
 from servodae import models
-from servodae.integrators.base import BDF, RadauIIA, get_method
+from servodae.integrators import BDF, RadauIIA
+from servodae.solving import integrate
 
 
 def fitted_order(dts, errors) -> float:
@@ -105,7 +106,7 @@ def test_redundant_and_minimal_give_practically_the_same_controls(planar, rotary
 def test_higher_order_methods_reach_declared_orders(planar, method, dts):
     # BDF on index-3 DAEs: order k after an initial layer of a few steps
     # (Brenan-Campbell-Petzold Thm. 3.2.2); measured after t0 + 0.5 s.
-    errs = [max_errors(method.solve(planar, "redundant", dt), window=0.5) for dt in dts]
+    errs = [max_errors(integrate(planar, method, "redundant", dt), window=0.5) for dt in dts]
     for key, declared in (("controls", method.orders["index3"]), ("velocities", method.orders["velocities"])):
         assert fitted_order(dts, [e[key] for e in errs]) == pytest.approx(declared, abs=0.25), key
 
@@ -113,7 +114,7 @@ def test_higher_order_methods_reach_declared_orders(planar, method, dts):
 def test_bdf_on_smooth_rotary_maneuver():
     crane = models.rotary(profile="poly9")
     dts = [0.5, 0.25, 0.125, 0.0625]
-    errs = [max_errors(BDF(3).solve(crane, "redundant", dt), window=3.0) for dt in dts]
+    errs = [max_errors(integrate(crane, BDF(3), "redundant", dt), window=3.0) for dt in dts]
     assert fitted_order(dts, [e["controls"] for e in errs]) == pytest.approx(3.0, abs=0.25)
 
 
@@ -147,7 +148,7 @@ def test_newton_counters_and_consistent_start(planar):
 
 def test_inconsistent_initial_values_are_rejected(planar):
     with pytest.raises(servodae.InconsistentInitialValuesError, match="l = 4"):
-        get_method("be").solve(planar, "redundant", 0.1, initial={"l": 3.5})
+        integrate(planar, "be", "redundant", 0.1, initial={"l": 3.5})
 
 
 def test_bad_step_sizes(planar):
@@ -178,5 +179,5 @@ def test_mirror_branch_jump_is_reported_not_returned(planar):
 def test_bdf_initial_layer_costs_one_order_in_the_controls(planar, k):
     # over the whole interval (initial layer included) the controls show k - 1
     dts = [0.05, 0.025, 0.0125, 0.00625]
-    errs = [max_errors(BDF(k).solve(planar, "redundant", dt))["controls"] for dt in dts]
+    errs = [max_errors(integrate(planar, BDF(k), "redundant", dt))["controls"] for dt in dts]
     assert fitted_order(dts, errs) == pytest.approx(k - 1, abs=0.25)

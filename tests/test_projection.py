@@ -13,13 +13,15 @@ import pytest
 import sympy as sp
 
 import servodae
-from servodae import formulations as _formulation, solving as _methods
+from servodae import solving as _methods
+from servodae.reductions import REDUCTIONS, Reduction
 from servodae.errors import SplitError
 from servodae.formulations import Formulation
-from servodae.integrators.base import get_method
+from servodae.solving import integrate
 from servodae.symbolic.jets import derivative
-from servodae.reductions.projection import compare_projection, projection_blocks, projection_form
-from servodae.reductions.extension import minimal_form
+from servodae.reductions import projection_blocks, projection_form
+from servodae.studies import compare_projection
+from servodae.reductions import minimal_form
 
 PLANAR_DTS = (0.05, 0.025, 0.0125, 0.00625)
 ROTARY_DTS = (1.0, 0.5, 0.25, 0.125)
@@ -40,7 +42,7 @@ class Case:
     def solve(self, dt: float, method: str = "be"):
         key = (dt, method)
         if key not in self._sols:
-            self._sols[key] = get_method(method).solve(self.crane, self.form, dt)
+            self._sols[key] = integrate(self.crane, method, self.form, dt)
         return self._sols[key]
 
 
@@ -202,7 +204,7 @@ def test_other_integrators_run_unchanged(planar_case, method):
     trolley-force error equals the one on (21a)-(21e)."""
     dt = 0.025
     proj = planar_case.solve(dt, method).errors()["F_t"]
-    ref = get_method(method).solve(planar_case.crane, "minimal", dt).errors()["F_t"]
+    ref = integrate(planar_case.crane, method, "minimal", dt).errors()["F_t"]
     assert proj == pytest.approx(ref, rel=0.01)
 
 
@@ -210,17 +212,18 @@ def test_other_integrators_run_unchanged(planar_case, method):
 
 
 def test_registered_form_and_method(monkeypatch):
-    monkeypatch.setitem(_formulation.FORMS, "projection", lambda c: projection_form(c.to_minimal(), split=c.minimal_split))
+    """A reduction registered at run time is a method at once: one registry entry."""
     monkeypatch.setitem(
-        _methods.METHOD_SPECS,
-        "be-projection",
-        _methods.MethodSpec("be-projection", "be", "projection", "backward Euler on the projected index-3 form (P1)-(P3); order 1"),
+        REDUCTIONS,
+        "projection2",
+        Reduction("projection2", lambda c: projection_form(c.to_minimal(), split=c.minimal_split), "minimal", "projected form", {"be": "be-projection2"}),
     )
+    assert _methods.METHOD_SPECS["be-projection2"].form == "projection2"
     crane = servodae.models.planar()
-    sol = servodae.solve(crane, "be-projection", dt=0.1)
+    sol = servodae.solve(crane, "be-projection2", dt=0.1)
     assert sol.formulation.dae.name == "projected index-3 form (P1)-(P3)"
     assert sol.errors()["F_t"] == pytest.approx(70.04, rel=0.01)
-    # at rest the winch torque is -r m g (ERRATA.md), up to the O(dt) error of the
+    # at rest the winch torque is -r m g (seed Sect. 6.4), up to the O(dt) error of the
     # second difference quotient of l, which (P1)-(P3) keeps differential
     assert sol["M_w"][-1] == pytest.approx(-98.1, abs=0.01)
 
@@ -237,8 +240,7 @@ def test_compare_projection_rows(planar_case):
     assert by["projection", 0.1]["err_F_t"] == pytest.approx(by["minimal", 0.1]["err_F_t"], rel=0.01)
 
 
-def test_compare_projection_uses_registered_forms(monkeypatch, planar_case):
-    monkeypatch.setitem(_formulation.FORMS, "projection", lambda c: projection_form(c.to_minimal(), split=c.minimal_split))
+def test_compare_projection_uses_registered_forms(planar_case):
     rows = compare_projection(planar_case.crane, [0.1], repeat=1)
     assert [(r["form"], r["equations"], r["unknowns"]) for r in rows] == [("minimal", 9, 10), ("projection", 5, 8)]
     assert rows[1]["err_F_t"] == pytest.approx(planar_case.solve(0.1).errors()["F_t"], rel=1e-12)

@@ -38,7 +38,7 @@ from .errors import (
 from .symbolic import derivative, diff_t, symbol
 from .problems import Condition, CraneProblem, ServoProblem, lagrange_equations
 from .symbolic import DAE, Equation
-from .reductions.extension import (
+from .reductions import (
     crane_blocks,
     extend,
     extended_form,
@@ -53,13 +53,14 @@ from .reductions.extension import (
 from .trajectories import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
 from .formulations import formulation
 from .reference import FlatReference
-from .integrators.base import BDF, BackwardEuler, RadauIIA
+from .integrators import BDF, BackwardEuler, BlockSolve, RadauIIA
 from .solution import Solution
 from .verification import Verification, verify
 from .analysis.feasibility import check_feasibility
 from .analysis.index import Assumption1Report, Realization, analyze, check_assumption1, differentiation_index, realization
-from .reductions.projection import compare_projection, projection_form
-from .solving import METHOD_SPECS, flat_solution, solve
+from .reductions import projection_form
+from .studies import compare_projection
+from .solving import METHOD_SPECS, flat_solution, integrate, solve
 from . import models
 
 __version__ = "0.1.0"

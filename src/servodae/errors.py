@@ -8,6 +8,8 @@ numerical failure), so ``except ValueError`` keeps working.
 
 from __future__ import annotations
 
+import enum
+
 __all__ = [
     "ServoDAEError",
     "ModelError",
@@ -19,6 +21,7 @@ __all__ = [
     "InconsistentInitialValuesError",
     "ConvergenceError",
     "SplitError",
+    "Status",
 ]
 
 
@@ -60,3 +63,35 @@ class InconsistentInitialValuesError(ServoDAEError, ValueError):
 
 class ConvergenceError(ServoDAEError, ArithmeticError):
     """Newton's method failed to converge in a time step."""
+
+
+class Status(enum.IntEnum):
+    """Status of a compiled loop, written to ``info[0]`` (``info[1]``: the
+    step, ``info[2]``: the equation with the largest residual, ``info[3]``:
+    the failed condition; ``finfo[0]``: the residual norm).
+
+    The loops of :mod:`servodae.codegen.loops` write these numbers;
+    :func:`servodae.integrators.base.check_status` decodes them, in one
+    place, into the exceptions above (as scipy's ``MESSAGES`` table and
+    diffrax's ``RESULTS`` do).
+    """
+
+    SUCCESS = 0
+    NEWTON_FAILED = 1
+    CONDITION_FAILED = 2
+    SINGULAR = 3
+    NONFINITE = 4
+
+    @property
+    def message(self) -> str:
+        return MESSAGES[self]
+
+
+#: One message per status; the decoder adds the time, the equation and the remedy.
+MESSAGES = {
+    Status.SUCCESS: "success",
+    Status.NEWTON_FAILED: "Newton's method did not converge",
+    Status.CONDITION_FAILED: "an admissibility condition (a rope length, a cable force) is not positive",
+    Status.SINGULAR: "singular Newton matrix",
+    Status.NONFINITE: "the Newton iterate became non-finite",
+}

@@ -1,51 +1,44 @@
-"""A reduced DAE bound to its problem: compiled kernels, named outputs,
-admissibility conditions and consistent initial values.
+"""A reduced DAE bound to its data: compiled kernels, parameter values, the
+exogenous inputs (the reference jets), named outputs and admissibility
+conditions.
 
-The flat reference (13a)-(13d) lives here too, because every other
-formulation takes its consistent initial values from it.
+A :class:`Formulation` is what an integrator steps.  It comes either from a
+problem and a registered reduction (:func:`formulation`, cached in the
+process and on disk: a second process neither derives nor compiles again) or
+from any :class:`~servodae.DAE` with its parameter values and inputs
+(:meth:`Formulation.from_dae`), so the integrators can be run and tested on
+DAEs that do not come from a crane.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+import hashlib
+import json
+from pathlib import Path
+from typing import Callable, Mapping
 
 import numpy as np
 import sympy as sp
 
-import hashlib
-import json
-from pathlib import Path
-
 from .codegen.kernels import _atomic_write, cache_dir, compile_dae, load_kernels
-from .symbolic import DAE
 from .errors import ModelError
-from .symbolic import derivative, symbol
-from .problems import CraneProblem, ServoProblem
-from .reductions import projection as P
-from .reductions import extension as R
+from .problems import ServoProblem
+from .reductions import REDUCTIONS, crane_blocks, get_reduction
+from .symbolic import DAE, derivative, symbol
 
-__all__ = ["Formulation", "FORMS", "formulation"]
+__all__ = ["Formulation", "formulation"]
 
-#: Formulation names -> constructor taking a CraneProblem.
-FORMS: dict[str, Callable[[CraneProblem], DAE]] = {
-    "index5": R.index5_form,
-    "extended": R.extended_form,
-    "redundant": R.redundant_form,
-    "hessenberg": R.hessenberg_form,
-    "minimal": lambda c: R.minimal_form(c.to_minimal(), split=c.minimal_split),
-    "minimal-index5": lambda c: R.minimal_index5_form(c.to_minimal()),
-    "flat": R.flat_form,
-    "projection": lambda c: P.projection_form(c.to_minimal(), split=c.minimal_split),
-}
 
-def formulation(crane: CraneProblem, name: str) -> "Formulation":
-    """The compiled formulation ``name`` of ``crane`` (memoized per process,
-    and on disk: a second process neither derives nor compiles again)."""
-    if name not in FORMS:
-        raise ValueError(f"unknown formulation {name!r}; choose one of {sorted(FORMS)}")
-    cache = crane.__dict__.setdefault("_formulations", {})
+def formulation(problem, name: str) -> "Formulation":
+    """The compiled formulation ``name`` (a key of
+    :data:`servodae.reductions.REDUCTIONS`) of ``problem`` (memoized per
+    process, and on disk: a second process neither derives nor compiles
+    again)."""
+    reduction = get_reduction(name)
+    cache = problem.__dict__.setdefault("_formulations", {})
     if name not in cache:
-        cache[name] = Formulation(crane, form=name)
+        reduction.check(problem)
+        cache[name] = Formulation(problem, form=name)
     return cache[name]
 
 
@@ -53,7 +46,7 @@ def formulation(crane: CraneProblem, name: str) -> "Formulation":
 DERIVATION_SOURCES = ("reductions", "problems", "symbolic", "codegen", "formulations.py")
 
 
-def _model_key(crane: CraneProblem, form: str) -> str:
+def _model_key(crane, form: str) -> str:
     """Hash of everything a derivation depends on: the symbolic blocks, the
     names, the values that steer pivoting (initial guess, reference at t0)
     and the source of the derivation code."""
@@ -74,12 +67,13 @@ def _model_key(crane: CraneProblem, form: str) -> str:
 
 
 class Formulation:
-    """A DAE of ``crane`` with compiled kernels.
+    """A DAE with compiled kernels, its parameter values and its inputs.
 
-    Built either from a :class:`DAE` or from a formulation name of
-    :data:`FORMS`; in the latter case the metadata (variable and equation
+    Built from a problem and either a :class:`DAE` or a registered
+    reduction name; in the latter case the metadata (variable and equation
     names, outputs) is cached on disk beside the kernels, and :attr:`dae` is
-    derived only when it is asked for.
+    derived only when it is asked for.  :meth:`from_dae` binds a DAE that
+    does not come from a problem.
 
     Attributes
     ----------
@@ -88,12 +82,20 @@ class Formulation:
     names : list of str
         Names of all reported quantities: the step unknowns followed by the
         derived outputs (load coordinates, multipliers, velocities).
+    params : ndarray
+        Parameter values in kernel order.
+    jets : callable
+        ``jets(t) -> ndarray (len(t), n_inputs)``: the inputs in kernel
+        layout (for a problem: its reference and derivatives).
     """
 
-    def __init__(self, crane: CraneProblem, dae: DAE | None = None, *, form: str | None = None):
-        self.crane = crane
+    def __init__(self, crane, dae: DAE | None = None, *, form: str | None = None):
+        self.crane = self.problem = crane
         self.form = form
         self._dae = dae
+        if crane is not None:
+            self.params = crane.param_values()
+            self.jets = crane.reference_jets
         meta_path = None
         meta = None
         if dae is None:
@@ -110,43 +112,69 @@ class Formulation:
             meta = self._derive()
             if meta_path is not None:
                 _atomic_write(meta_path, json.dumps(meta))
-        self.name = meta["name"]
-        self.index = meta["index"]
-        self.nq = meta["nq"]
-        self.variable_names = meta["variables"]
-        self.meanings = [symbol(n) for n in meta["meanings"]]
-        self.equation_names = meta["equations"]
-        self.equation_labels = meta["labels"]
-        self.output_names = meta["outputs"]
-        self.condition_names = meta["conditions"]
-        self.condition_remedies = meta["remedies"]
-        self.names = self.variable_names + self.output_names
+        self._bind(meta)
 
     @property
     def dae(self) -> DAE:
         """The symbolic DAE (derived on first access after a cache hit)."""
         if self._dae is None:
-            self._dae = FORMS[self.form](self.crane)
+            self._dae = REDUCTIONS[self.form].build(self.crane)
         return self._dae
 
     @property
     def servo(self) -> ServoProblem | None:
         return self.dae.problem if isinstance(self.dae.problem, ServoProblem) else None
 
-    def _derive(self) -> dict:
-        crane, dae = self.crane, self.dae
-        rel = self._relations()
-        known = set(dae.variables)
-        wanted = list(crane.p) + list(crane.x) + list(crane.u) + list(crane.lam)
-        wanted += [derivative(s) for s in crane.p] + [derivative(s) for s in crane.x]
-        if self.servo is not None:
-            wanted += [derivative(s) for s in self.servo.mu]
-        outputs = []
-        for s in wanted:
-            if s in known or s.name in [n for n, _ in outputs]:
-                continue
-            outputs.append((s.name, self._resolve(s, rel)))
-        conditions = [(c.quantity, self._resolve(c.expr, rel)) for c in crane.conditions]
+    @classmethod
+    def from_dae(cls, dae: DAE, params: Mapping | None = None, jets: Callable | None = None) -> "Formulation":
+        """Bind a DAE that does not come from a problem.
+
+        Parameters
+        ----------
+        dae : DAE
+            With ``dae.inputs`` (the exogenous symbols in kernel layout) and
+            ``dae.params`` (parameter symbols) set.
+        params : mapping, optional
+            Parameter symbol or name -> value, for every symbol of ``dae.params``.
+        jets : callable, optional
+            ``jets(t) -> ndarray (len(t), len(dae.inputs))``; required when
+            the DAE has inputs.
+
+        Examples
+        --------
+        A unit mass pushed along a prescribed path ``x = sin t`` (index 3):
+
+        >>> import numpy as np, sympy as sp
+        >>> from servodae import DAE, Equation, derivative, symbol
+        >>> from servodae.formulations import Formulation
+        >>> from servodae.integrators import get_integrator
+        >>> x, u, g, g2 = symbol("x"), symbol("u"), symbol("g"), symbol("g2")
+        >>> dae = DAE("pushed mass", (x,), (u,), [Equation("(a)", derivative(x, 2) - u), Equation("(b)", x - g)],
+        ...           3, roles={u: "control"}, inputs=(g, g2))
+        >>> form = Formulation.from_dae(dae, jets=lambda t: np.stack([np.sin(t), -np.sin(t)], axis=1))
+        >>> t = np.linspace(0, 1, 101)
+        >>> Y, stats = get_integrator("be").integrate(form, t, np.array([0.0, 1.0, 0.0]))
+        >>> bool(np.max(np.abs(Y[:, 0] - np.sin(t))) < 1e-12)
+        True
+        """
+        self = cls.__new__(cls)
+        self.crane = self.problem = None
+        self.form = None
+        self._dae = dae
+        values = {symbol(k) if isinstance(k, str) else k: float(v) for k, v in (params or {}).items()}
+        missing = [s.name for s in dae.param_symbols if s not in values]
+        if missing:
+            raise ModelError(f"{dae.name}: no value for the parameter(s) {missing}")
+        self.params = np.array([values[s] for s in dae.param_symbols], dtype=float)
+        if dae.input_symbols and jets is None:
+            raise ModelError(f"{dae.name} has inputs {[s.name for s in dae.input_symbols]}: give jets(t)")
+        self.jets = jets if jets is not None else (lambda t: np.zeros((np.size(t), 0)))
+        self._bind(self._meta([], []))
+        return self
+
+    def _meta(self, outputs, conditions, remedies=()) -> dict:
+        """Compile the kernels and describe them (names, labels, outputs)."""
+        dae = self.dae
         self.kernels = compile_dae(dae, outputs, conditions)
         nq = len(dae.q)
         kin = [f"kinematic relation {s.name}' = {s.name}_dot" for s in dae.q]
@@ -161,8 +189,38 @@ class Formulation:
             labels=[""] * nq + [e.label for e in dae.equations],
             outputs=[n for n, _ in outputs],
             conditions=[n for n, _ in conditions],
-            remedies=[c.remedy for c in crane.conditions],
+            remedies=list(remedies),
         )
+
+    def _bind(self, meta: dict) -> None:
+        self.name = meta["name"]
+        self.index = meta["index"]
+        self.nq = meta["nq"]
+        self.variable_names = meta["variables"]
+        self.meanings = [symbol(n) for n in meta["meanings"]]
+        self.equation_names = meta["equations"]
+        self.equation_labels = meta["labels"]
+        self.output_names = meta["outputs"]
+        self.condition_names = meta["conditions"]
+        self.condition_remedies = meta["remedies"]
+        self.names = self.variable_names + self.output_names
+
+    def _derive(self) -> dict:
+        """Outputs and conditions of the problem in this DAE's unknowns, then compile."""
+        crane, dae = self.crane, self.dae
+        rel = self._relations()
+        known = set(dae.variables)
+        wanted = list(crane.p) + list(crane.x) + list(crane.u) + list(crane.lam)
+        wanted += [derivative(s) for s in crane.p] + [derivative(s) for s in crane.x]
+        if self.servo is not None:
+            wanted += [derivative(s) for s in self.servo.mu]
+        outputs = []
+        for s in wanted:
+            if s in known or s.name in [n for n, _ in outputs]:
+                continue
+            outputs.append((s.name, self._resolve(s, rel)))
+        conditions = [(c.quantity, self._resolve(c.expr, rel)) for c in crane.conditions]
+        return self._meta(outputs, conditions, [c.remedy for c in crane.conditions])
 
     # -- symbolic relations ----------------------------------------------------
     def _relations(self) -> dict:
@@ -187,7 +245,7 @@ class Formulation:
                     if d not in known and d not in rel:
                         rel[d] = gam[k][i]
         if not set(crane.lam) <= known:
-            lam_bar = R.crane_blocks(crane)["lambda_bar"]
+            lam_bar = crane_blocks(crane)["lambda_bar"]
             for s, e in zip(crane.lam, lam_bar):
                 rel[s] = e
         return rel
@@ -220,14 +278,14 @@ class Formulation:
         """All quantities by name for unknowns ``Y`` (shape (T, n))."""
         O = np.empty((Y.shape[0], len(self.output_names)))
         if self.output_names:
-            self.kernels.module.outputs_run(Y, gam, self.crane.param_values(), O)
+            self.kernels.module.outputs_run(Y, gam, self.params, O)
         out = {n: Y[:, i] for i, n in enumerate(self.variable_names)}
         out.update({n: O[:, k] for k, n in enumerate(self.output_names)})
         return out
 
     def condition_values(self, Y: np.ndarray, gam: np.ndarray) -> np.ndarray:
         V = np.empty((Y.shape[0], max(len(self.condition_names), 1)))
-        self.kernels.module.adm_values_run(Y, gam, self.crane.param_values(), V)
+        self.kernels.module.adm_values_run(Y, gam, self.params, V)
         return V[:, : len(self.condition_names)]
 
     def equation_name(self, row: int) -> str:

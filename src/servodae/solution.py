@@ -9,6 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .formulations import formulation
+from .reference import FlatReference, minimal_coordinates
+
 __all__ = ["Solution", "write_csv"]
 
 
@@ -49,7 +52,7 @@ class Solution:
     stats : RunStats or None
     """
 
-    def __init__(self, t, values, problem, formulation=None, method=None, stats=None):
+    def __init__(self, t, values, problem, formulation=None, method=None, stats=None, reference=None):
         self.t = np.asarray(t, dtype=float)
         self.values = dict(values)
         self.values.pop("t", None)
@@ -58,6 +61,10 @@ class Solution:
         self.method = method
         self.stats = stats
         self._ref = None
+        if reference is not None:
+            self._ref = dict(reference)
+            self._ref["t"] = self.t
+            self._complete_reference()
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":
@@ -82,14 +89,14 @@ class Solution:
     def reference(self) -> dict[str, np.ndarray]:
         """The flat (exact) solution at the same times, by name."""
         if self._ref is None:
-            from .reference import FlatReference
-
-            flat = FlatReference(self.problem)
-            ref = flat(self.t)
-            if self.problem.minimal is not None and any(s.name not in ref for s in self.problem.minimal[0]):
-                ref.update(_minimal_reference(self, ref))
-            self._ref = ref
+            self._ref = FlatReference(self.problem)(self.t)
+            self._complete_reference()
         return self._ref
+
+    def _complete_reference(self) -> None:
+        ref = self._ref
+        if self.problem.minimal is not None and any(s.name not in ref for s in self.problem.minimal[0]):
+            ref.update(_minimal_reference(self, ref))
 
     def errors(self, names=None) -> dict[str, float]:
         """Max-norm errors against :meth:`reference` for the quantities both have."""
@@ -101,8 +108,6 @@ class Solution:
         """Max residuals of the constraints on position level ``(13b)``
         (``g(p, gamma) = 0``, ``z_bar = 0``) and of the hidden constraints on
         velocity level ``(13c)``, evaluated with this solution's ``p, p'``."""
-        from .formulations import formulation
-
         flat = formulation(self.problem, "flat")
         c = self.problem
         st = {s.name: self[s.name] for s in c.p}
@@ -133,39 +138,19 @@ class Solution:
         return write_csv(path, {n: self[n] for n in cols})
 
     def __repr__(self) -> str:
-        m = "flat reference" if self.method is None else self.method.name
+        m = "flat reference" if self.method is None or self.method.kind == "algebraic" else self.method.name
         f = "" if self.formulation is None else f" on {self.formulation.name}"
         return f"<Solution {self.problem.name}: {m}{f}, {self.t.size} points, t in [{self.t[0]:g}, {self.t[-1]:g}]>"
 
 
 def _minimal_reference(sol: Solution, ref: dict) -> dict:
-    """Minimal coordinates of the reference by Gauss-Newton on ``phi(mu) = q``,
-    vectorized over time and started from the numerical solution where it
-    has them (so the branch is the one the solver followed)."""
-    from .reference import _lambdified
-
+    """Minimal coordinates of the reference through ``phi(mu) = q``, started
+    from the numerical solution where it has them (so the branch is the one
+    the solver followed)."""
     crane = sol.problem
     mu, _ = crane.minimal
-    f_phi, f_D, _g = _lambdified(crane)
-    Q = np.array([ref[s.name] for s in crane.q])  # (n, T)
-    T = Q.shape[1]
-    M = np.array([sol.values[s.name] if s.name in sol.values else np.full(T, crane.initial_guess.get(s, 0.0)) for s in mu])
-    Z = np.zeros_like(M)
-    for _ in range(30):
-        r = f_phi(*M, *Z)[:, :, 0].T - Q
-        D = f_D(*M, *Z)  # (T, n, f)
-        DtD = np.einsum("tni,tnj->tij", D, D)
-        Dtr = np.einsum("tni,nt->ti", D, r)
-        step = -np.linalg.solve(DtD, Dtr[..., None])[..., 0].T
-        M = M + step
-        if np.max(np.abs(step)) < 1e-13 * (1 + np.max(np.abs(M))):
-            break
-    r = f_phi(*M, *Z)[:, :, 0].T - Q
-    if not np.all(np.abs(r) <= 1e-8 * (1 + np.max(np.abs(Q)))):
-        from .errors import ModelError
-
-        raise ModelError(
-            f"minimal coordinates of the reference: phi(mu) = q not solved (residual {np.nanmax(np.abs(r)):.3g}); "
-            "check the coordinate map or the initial guess"
-        )
+    Q = np.array([ref[s.name] for s in crane.q])[None]  # (1, n, T)
+    T = Q.shape[2]
+    guess = np.array([sol.values[s.name] if s.name in sol.values else np.full(T, crane.initial_guess.get(s, 0.0)) for s in mu])
+    M = minimal_coordinates(crane, Q, guess)[0]
     return {s.name: M[i] for i, s in enumerate(mu)}

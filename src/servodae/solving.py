@@ -1,62 +1,164 @@
-"""Named solution methods: what the command line, the report and the
-benchmarks call ``--method``.  Each is an integrator on a formulation, or the
-flat reference."""
+"""The one place that composes problem -> formulation -> consistent start ->
+integrator -> :class:`~servodae.Solution`.
+
+The method names users type (``--method``) are derived from the two
+registries, :data:`servodae.reductions.REDUCTIONS` (each reduction names the
+integrators it is meant for) and :data:`servodae.integrators.INTEGRATORS`:
+:data:`METHOD_SPECS` is computed from them, never kept by hand.
+"""
 
 from __future__ import annotations
 
+import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass
 
-__all__ = ["MethodSpec", "METHOD_SPECS", "solve", "flat_solution"]
+import numpy as np
+
+from .analysis.feasibility import check_feasibility
+from .errors import ConvergenceError, InconsistentInitialValuesError, Status
+from .formulations import Formulation, formulation
+from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
+from .reductions import REDUCTIONS
+from .reference import FlatReference, state_from
+from .solution import Solution
+
+__all__ = ["MethodSpec", "METHOD_SPECS", "solve", "integrate", "flat_solution", "time_grid"]
 
 
 @dataclass(frozen=True)
 class MethodSpec:
+    """A method users can name: an integrator (key of
+    :data:`~servodae.integrators.INTEGRATORS`) on a formulation (key of
+    :data:`~servodae.reductions.REDUCTIONS`)."""
+
     name: str
-    integrator: str  # key of servodae.integrators.METHODS, or "flat"
-    form: str  # key of servodae._formulation.FORMS
+    integrator: str
+    form: str
     description: str
 
 
-METHOD_SPECS: dict[str, MethodSpec] = {
-    s.name: s
-    for s in [
-        MethodSpec("flat", "flat", "flat", "exact inverse from the index-1 form (13a)-(13d) (REF)"),
-        MethodSpec("be-redundant", "be", "redundant", "backward Euler (26a)-(26d) on the index-3 form (25), redundant coordinates; order 1"),
-        MethodSpec("be-minimal", "be", "minimal", "backward Euler (27a)-(27f) on the index-3 form (21), minimal coordinates; order 1"),
-        MethodSpec("bdf2", "bdf2", "redundant", "BDF order 2 on (25); order 2 after an initial layer (controls 1 over the whole interval)"),
-        MethodSpec("bdf3", "bdf3", "redundant", "BDF order 3 on (25); order 3 after an initial layer (controls 2 over the whole interval)"),
-        MethodSpec("bdf4", "bdf4", "redundant", "BDF order 4 on (25); order 4 after an initial layer (controls 3 over the whole interval)"),
-        MethodSpec("bdf5", "bdf5", "redundant", "BDF order 5 on (25); order 5 after an initial layer (controls 4 over the whole interval)"),
-        MethodSpec("radau", "radau", "redundant", "3-stage Radau IIA on (25); controls order 2, positions 5"),
-        MethodSpec("radau-minimal", "radau", "minimal", "3-stage Radau IIA on (21); controls order 2, velocities 3"),
-        MethodSpec(
-            "projection",
-            "be",
-            "projection",
-            "backward Euler on the projected index-3 form (P1)-(P3) of Blajer and Kolodziejczyk (Remark 7), f + a equations; order 1",
-        ),
-        MethodSpec("radau-projection", "radau", "projection", "3-stage Radau IIA on the projected form (P1)-(P3); controls order 2, velocities 3"),
-        MethodSpec("be-index5", "be", "index5", "backward Euler on the unreduced index-5 form (2a)-(2c)"),
-        MethodSpec("radau-index5", "radau", "index5", "Radau IIA on the unreduced index-5 form (2a)-(2c): does not converge in u"),
-    ]
-}
+def _describe(integrator: Integrator, form: str) -> str:
+    red = REDUCTIONS[form]
+    if integrator.kind == "algebraic":
+        return f"exact inverse from the {red.description} (REF)"
+    o = integrator.orders
+    orders = f"orders {o['positions']}/{o['velocities']}/{o['index3']} (positions/velocities/controls on index 3)"
+    return f"{integrator.name} on the {red.description}; {orders}"
 
 
-def flat_solution(problem, t):
-    """The flat reference at times ``t`` as a :class:`Solution`."""
-    import numpy as np
-
-    from .formulations import formulation
-    from .reference import FlatReference
-    from .solution import Solution
-
-    flat = FlatReference(problem)
-    vals = flat(np.asarray(t, dtype=float))
-    sol = Solution(vals["t"], vals, problem, formulation(problem, "flat"))
-    return sol
+def _method_specs() -> dict[str, MethodSpec]:
+    specs = {}
+    for form, red in REDUCTIONS.items():
+        for key, name in red.methods.items():
+            if key not in INTEGRATORS:
+                raise ValueError(f"reduction {form!r} names an unknown integrator {key!r}")
+            specs[name] = MethodSpec(name, key, form, _describe(get_integrator(key), form))
+    return specs
 
 
-def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None):
+class _MethodTable(Mapping):
+    """A live view of the registries: a reduction or integrator registered at
+    run time appears here at once."""
+
+    def __getitem__(self, name: str) -> MethodSpec:
+        return _method_specs()[name]
+
+    def __iter__(self):
+        return iter(_method_specs())
+
+    def __len__(self) -> int:
+        return len(_method_specs())
+
+    def __repr__(self) -> str:
+        return f"METHOD_SPECS({list(self)})"
+
+
+#: Method name -> what it runs; derived from the registries.
+METHOD_SPECS: Mapping[str, MethodSpec] = _MethodTable()
+
+
+def time_grid(reference, dt: float, t_end: float | None = None) -> np.ndarray:
+    """The fixed-step grid ``t0, t0 + dt, ..., t_end`` (default ``t_end``:
+    the end of the reference); ``t_end - t0`` must be a multiple of ``dt``."""
+    if isinstance(dt, bool) or not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"step size dt = {dt!r} must be a positive number")
+    dt = float(dt)
+    t0 = reference.t0
+    t_end = reference.tf if t_end is None else float(t_end)
+    span = t_end - t0
+    if not span > 0:
+        raise ValueError(f"t_end = {t_end} must be after t0 = {t0}")
+    nsteps = int(round(span / dt))
+    if nsteps < 1 or abs(nsteps * dt - span) > 1e-9 * max(span, 1.0):
+        raise ValueError(f"t_end - t0 = {span:g} s is not a multiple of dt = {dt:g} s; choose dt = {span / max(nsteps, 1):.6g}")
+    return t0 + dt * np.arange(nsteps + 1)
+
+
+def _check_reference_once(problem) -> None:
+    """Cheap checks on the reference alone (cable tension, smoothness,
+    masses), once per problem, reference, parameters and guess: they give the
+    right message before Newton could wander to the mirror branch."""
+    key = (tuple(problem.param_values()), tuple(sorted((s.name, v) for s, v in problem.initial_guess.items())))
+    seen = getattr(problem, "_feasible_reference", None)
+    if seen is None or seen[0] is not problem.reference or seen[1] != key:
+        check_feasibility(problem, reference_only=True)
+        problem._feasible_reference = (problem.reference, key)
+
+
+def integrate(problem, integrator: str | Integrator, form: str | Formulation, dt: float, t_end: float | None = None, initial=None) -> Solution:
+    """Integrate formulation ``form`` of ``problem`` with ``integrator``.
+
+    The exact inverse is solved once on the grid: its first point gives the
+    consistent initial values, and the whole of it is the solution's
+    reference ("REF").
+
+    Parameters
+    ----------
+    problem : CraneProblem
+    integrator : str or Integrator
+        A key of :data:`~servodae.integrators.INTEGRATORS` or an instance.
+    form : str or Formulation
+        A key of :data:`~servodae.reductions.REDUCTIONS` or a formulation of ``problem``.
+    dt : float
+        Step size; ``t_end - t0`` must be a multiple of it.
+    t_end : float, optional
+        Default: the end of the reference.
+    initial : dict, optional
+        Initial values ``name -> value``; checked against the consistent
+        values computed from the servo constraints and hidden constraints.
+    """
+    t = time_grid(problem.reference, dt, t_end)
+    integ = get_integrator(integrator) if isinstance(integrator, str) else integrator
+    f = formulation(problem, form) if isinstance(form, str) else form
+    ref = FlatReference(problem)
+    try:
+        _, Yr, gam = ref.solve(t)
+    except IntegrationFailure:
+        check_feasibility(problem)  # the clearer message, if it applies
+        raise
+    ref_values = ref.form.named(Yr, gam)
+    if integ.kind == "algebraic" and f is ref.form:
+        Y, stats = Yr, None  # the reference is this method's result
+        if initial:
+            _check_initial(f, Y[0], initial)
+    else:
+        y0 = f.y_from_state(state_from(problem, ref_values, gam[0]))
+        if initial:
+            _check_initial(f, y0, initial)
+        try:
+            Y, stats = integ.integrate(f, t, y0, gam)
+        except IntegrationFailure as failure:
+            if failure.status is Status.CONDITION_FAILED:
+                # the exact solution decides: an infeasible path or a Newton jump
+                ref.solve([failure.time])
+            raise
+    values = ref_values if Y is Yr else f.named(Y, gam)
+    return Solution(t, values, problem, f, integ, stats, reference=ref_values)
+
+
+def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None) -> Solution:
     """Solve the servo-constraint problem with a named method.
 
     Parameters
@@ -69,6 +171,8 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
         Step size (for ``flat`` the spacing of the output grid).
     t_end : float, optional
         Default: end of the reference.
+    initial : dict, optional
+        Initial values ``name -> value``, checked for consistency.
 
     Returns
     -------
@@ -81,29 +185,35 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
     >>> round(sol.errors()["F_t"], 1)
     70.0
     """
-    from .errors import ConvergenceError
-    from .integrators.base import get_method, time_grid
-
     if method not in METHOD_SPECS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
     spec = METHOD_SPECS[method]
-    grid = time_grid(problem.reference, dt, t_end)  # checks dt and t_end first
-    from .analysis.feasibility import check_feasibility
-
-    # cheap checks on the reference alone (cable tension, smoothness, masses)
-    # give the right message before Newton could wander to the mirror branch
-    # (SymPy substitutions, ~4 ms: once per problem, reference, parameters and guess)
-    key = (tuple(problem.param_values()), tuple(sorted((s.name, v) for s, v in problem.initial_guess.items())))
-    seen = getattr(problem, "_feasible_reference", None)
-    if seen is None or seen[0] is not problem.reference or seen[1] != key:
-        check_feasibility(problem, reference_only=True)
-        problem._feasible_reference = (problem.reference, key)
+    time_grid(problem.reference, dt, t_end)  # dt and t_end first: the cheapest message
+    _check_reference_once(problem)
     try:
-        if spec.integrator == "flat":
-            return flat_solution(problem, grid)
-        return get_method(spec.integrator).solve(problem, spec.form, dt, t_end, initial)
+        return integrate(problem, spec.integrator, spec.form, dt, t_end, initial)
     except ConvergenceError as failure:
         # a Newton failure is often an infeasible path in disguise (rope
         # length through zero, Assumption 1 failing): say so if it is one
         check_feasibility(problem)
         raise failure
+
+
+def flat_solution(problem, t) -> Solution:
+    """The flat reference at times ``t`` (any order) as a :class:`Solution`."""
+    ref = FlatReference(problem)
+    vals = ref(np.asarray(t, dtype=float))
+    return Solution(vals["t"], vals, problem, ref.form, get_integrator("block"), reference=vals)
+
+
+def _check_initial(f: Formulation, y0: np.ndarray, initial: dict) -> None:
+    names = f.variable_names
+    for k, v in initial.items():
+        if k not in names:
+            raise InconsistentInitialValuesError(f"initial value for unknown variable {k!r}; the variables are {names}")
+        i = names.index(k)
+        if abs(y0[i] - float(v)) > 1e-8 * (1 + abs(y0[i])):
+            raise InconsistentInitialValuesError(
+                f"initial value {k} = {v} is inconsistent with the servo constraints at t0 "
+                f"(the constraints and hidden constraints give {k} = {y0[i]:.10g}); omit it to use the consistent value"
+            )

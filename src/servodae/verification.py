@@ -137,7 +137,7 @@ def _structure_key(crane: CraneProblem) -> str:
 def forward_model(crane: CraneProblem) -> _ForwardModel:
     """The compiled forward model of ``crane`` (memoized per model structure)."""
     from .codegen.kernels import compile_dae
-    from .reductions.extension import minimal_index5_form
+    from .reductions import minimal_index5_form
 
     if crane.minimal is None:
         raise ModelError(
@@ -245,18 +245,18 @@ def _interpolation(solution, method: str | None) -> str:
     from .solving import METHOD_SPECS
 
     if method is None:
-        if solution.method is None:
+        if solution.method is None or solution.method.kind == "algebraic":
             return "exact"
         order = getattr(solution.method, "orders", {}).get("index3", 1)
     elif method in INTERPOLATIONS:
         return method
     elif method in METHOD_SPECS:
-        from .integrators.base import get_method
+        from .integrators import get_integrator
 
-        spec = METHOD_SPECS[method]
-        if spec.integrator == "flat":
+        integ = get_integrator(METHOD_SPECS[method].integrator)
+        if integ.kind == "algebraic":
             return "exact"
-        order = get_method(spec.integrator).orders.get("index3", 1)
+        order = integ.orders.get("index3", 1)
     else:
         raise ValueError(
             f"unknown method {method!r}: give a control interpolation ({', '.join(INTERPOLATIONS)}) "

@@ -125,7 +125,7 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
     >>> [(f.text, f.reference_only) for f in det_factors(servodae.models.planar())]
     [('l', False), ("g + z''_d", True)]
     """
-    from ..reductions.extension import crane_blocks
+    from ..reductions import crane_blocks
 
     H = crane_blocks(crane)["H_bar"]
     if H.rows != H.cols:
@@ -336,7 +336,7 @@ def _check_conditions(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals
 def _check_assumption1(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals: dict, cond_limit: float) -> None:
     """Light check of Assumption 1 along the flat solution: full rank of ``G2``
     and ``H_bar`` (8), condition number of ``P_bar`` (9)."""
-    from ..reductions.extension import crane_blocks
+    from ..reductions import crane_blocks
 
     blocks = crane_blocks(crane)
     for name, eq in (("G2", "(2a)"), ("H_bar", "(8)")):

@@ -343,7 +343,7 @@ def differentiation_index(dae_or_problem: DAE | CraneProblem | ServoProblem, max
     >>> differentiation_index(servodae.redundant_form(servodae.models.planar()))
     3
     """
-    from ..reductions.extension import index5_form, minimal_index5_form
+    from ..reductions import index5_form, minimal_index5_form
 
     if isinstance(dae_or_problem, CraneProblem):
         dae = index5_form(dae_or_problem)
@@ -447,7 +447,7 @@ def _servo_blocks(problem):
         M = D.T * problem.M.xreplace(dict(zip(problem.q, phi))) * D
         return list(mu), M, D.T * BT.xreplace(dict(zip(problem.q, phi))), D[k:, :], None
     # null-space basis N of G: q' = N w; P = S N (N^T M N)^-1 N^T B^T does not depend on the basis
-    from ..reductions.extension import null_space_basis, sample_point
+    from ..reductions import null_space_basis, sample_point
 
     N = null_space_basis(problem.G, sample_point(problem, problem.q))
     S = sp.Matrix.hstack(sp.zeros(problem.a, k), sp.eye(problem.a)) * N
@@ -711,7 +711,7 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     True
     """
     from ..reference import FlatReference
-    from ..reductions.extension import crane_blocks
+    from ..reductions import crane_blocks
 
     if crane.reference is None:
         raise ModelError(f"problem {crane.name!r} has no reference trajectory; set one with with_reference()")
@@ -911,7 +911,7 @@ def analyze(crane: CraneProblem) -> str:
     planar: ...
     """
     from ..formulations import formulation
-    from ..reductions.extension import index5_form, redundant_form
+    from ..reductions import index5_form, redundant_form
 
     lines = [f"{crane.name}: {crane.description}" if crane.description else crane.name]
     lines.append(

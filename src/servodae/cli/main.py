@@ -306,7 +306,7 @@ def cmd_solve(args) -> int:
     if sol.stats is not None and sol.stats.steps:
         st = sol.stats
         lines.append(f"Newton: {st.newton_iterations} iterations in {st.steps} steps ({st.newton_iterations / st.steps:.2f} per step)")
-    if spec.integrator != "flat":
+    if spec.integrator != "block":
         try:
             err = sol.errors([s.name for s in crane.u + crane.p])
             lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v) for k, v in err.items()))
@@ -323,7 +323,7 @@ def cmd_solve(args) -> int:
             from ..report.plotting import plot_comparison
 
             ref = None
-            if spec.integrator != "flat":
+            if spec.integrator != "block":
                 with contextlib.suppress(servodae.ModelError):
                     grid = _fine_grid(sol.t)
                     ref = servodae.Solution(grid, {}, crane).reference()  # one flat solve
@@ -334,7 +334,7 @@ def cmd_solve(args) -> int:
                 crane,
                 tmp_plot,
                 title=f"{crane.name}: {args.method}, dt = {args.dt:g} s",
-                num_label=f"NUM ({args.method}, dt = {args.dt:g} s)" if spec.integrator != "flat" else "flat solution",
+                num_label=f"NUM ({args.method}, dt = {args.dt:g} s)" if spec.integrator != "block" else "flat solution",
                 ref_label="REF (flat solution)",
             )
     if to_stdout:
@@ -358,7 +358,7 @@ def _fine_grid(t):
 
 
 def cmd_analyze(args) -> int:
-    from ..formulations import FORMS
+    from ..reductions import REDUCTIONS as FORMS
 
     forms = [f.strip() for f in args.forms.split(",") if f.strip()]
     bad = [f for f in forms if f not in FORMS]
@@ -379,7 +379,7 @@ def cmd_analyze(args) -> int:
             continue
         if tty:
             print(f"servodae: deriving the {name} form ...", file=sys.stderr, flush=True)
-        dae = FORMS[name](crane)
+        dae = FORMS[name].build(crane)
         if args.latex:
             out.append(f"% {dae.name} (index {dae.index}), variables {', '.join(s.name for s in dae.variables)}\n{dae.to_latex()}")
         else:

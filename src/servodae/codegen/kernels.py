@@ -112,7 +112,6 @@ def _local_names(syms: Sequence[sp.Symbol], prefix: str, array: str) -> tuple[di
 
 def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: Sequence[sp.Expr]) -> str:
     """Source text of the generated module for ``dae``."""
-    prob = dae.problem
     nq = len(dae.q)
     y = list(dae.variables)
     qp = [symbol(f"_qp_{s.name}") for s in dae.q]
@@ -123,7 +122,7 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
     Jyp = Fm.jacobian(sp.Matrix(yp)) if yp else sp.zeros(len(F), 0)
     subs = {}
     unpack = []
-    for syms, pre, arr in ((y, "_y", "y"), (yp, "_yp", "yp"), (prob.gamma_symbols, "_g", "gam"), (prob.param_symbols, "_p", "par")):
+    for syms, pre, arr in ((y, "_y", "y"), (yp, "_yp", "yp"), (dae.input_symbols, "_g", "gam"), (dae.param_symbols, "_p", "par")):
         s, u = _local_names(syms, pre, arr)
         subs.update(s)
         unpack += u
@@ -296,8 +295,8 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
             repr([sp.srepr(e.expr) for e in dae.equations]),
             repr([(n, sp.srepr(e)) for n, e in outputs]),
             repr([sp.srepr(e) for e in cond_exprs]),
-            repr([s.name for s in dae.problem.gamma_symbols]),
-            repr([s.name for s in dae.problem.param_symbols]),
+            repr([s.name for s in dae.input_symbols]),
+            repr([s.name for s in dae.param_symbols]),
             (Path(__file__).parent / "loops.py").read_text(),
             Path(__file__).read_text(),
         ]

@@ -9,12 +9,13 @@ thus gets its own loops, compiled by Numba with the kernels inlined and
 cached on disk next to the generated file (``cache=True``): no Python runs
 per step and no recompilation happens in a second process.
 
-Status codes written to ``info[0]``: 0 ok, 1 Newton did not converge,
-2 an admissibility condition (``l > 0``, cable force > 0) failed after the
-step (mirror branch or infeasible trajectory), 3 singular Newton matrix,
-4 non-finite values.  ``info[1]`` the step, ``info[2]`` the equation with
-the largest residual, ``info[3]`` the condition index; ``finfo[0]`` the
-residual norm, ``finfo[1]`` the last scaled increment.
+Status codes written to ``info[0]`` are the members of
+:class:`servodae.errors.Status` (0 success, 1 Newton failed, 2 an
+admissibility condition failed after the step, 3 singular Newton matrix, 4
+non-finite values); ``info[1]`` the step, ``info[2]`` the equation with the
+largest residual, ``info[3]`` the condition index; ``finfo[0]`` the residual
+norm, ``finfo[1]`` the last scaled increment.  They are decoded in one place,
+:func:`servodae.integrators.base.check_status`.
 """
 
 # ruff: noqa: F821  (globals are provided by the generated module)

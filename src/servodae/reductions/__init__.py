@@ -1,1 +1,152 @@
-"""servodae.reductions."""
+"""Reductions: a servo-constraint problem in, a :class:`~servodae.DAE` out.
+
+Every reduction of the seed's Fig. 1 is registered here under the name the
+rest of servodae uses for it (``"redundant"``, ``"minimal"``, ``"flat"``, ...),
+with what it requires of the problem and which integrators are meant for it.
+:data:`REDUCTIONS` is the one table: the method names users type
+(``be-redundant``, ``radau``, ``projection``, ...) are derived from it and from
+the integrator registry in :mod:`servodae.solving`.
+
+Adding a reduction: write ``build(problem) -> DAE`` in a module of this
+package (use :func:`~servodae.reductions.extension.extend` for a minimal
+extension) and add one :class:`Reduction` entry below; give the method names
+it should carry in ``methods`` (default ``<integrator>-<name>``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from ..errors import ModelError
+from ..problems import CraneProblem, ServoProblem
+from ..symbolic import DAE
+from .crane import crane_blocks, extended_form, flat_form, hessenberg_form, index5_form, redundant_form
+from .extension import extend, null_space_basis, pivot_split, sample_point
+from .minimal import minimal_form, minimal_form_from_extended, minimal_index5_form, minimal_split
+from .projection import projection_blocks, projection_form
+
+__all__ = [
+    "Reduction",
+    "REDUCTIONS",
+    "get_reduction",
+    "extend",
+    "pivot_split",
+    "sample_point",
+    "null_space_basis",
+    "index5_form",
+    "extended_form",
+    "redundant_form",
+    "hessenberg_form",
+    "crane_blocks",
+    "flat_form",
+    "minimal_index5_form",
+    "minimal_form",
+    "minimal_form_from_extended",
+    "minimal_split",
+    "projection_form",
+    "projection_blocks",
+]
+
+
+@dataclass(frozen=True)
+class Reduction:
+    """One registered reduction.
+
+    Attributes
+    ----------
+    name : str
+        Key used by :func:`servodae.formulation` and the method table.
+    build : callable
+        ``build(problem) -> DAE``.
+    requires : str
+        ``"crane"`` (redundant coordinates (2)), ``"minimal"`` (a
+        :class:`ServoProblem`, or a crane with a coordinate map (15)).
+    description : str
+        What the form is, with the seed's equation numbers.
+    methods : dict
+        Integrator key -> the method name users type; the integrators a
+        form is meant for.  Empty: the form is not offered as a method.
+    """
+
+    name: str
+    build: Callable[[object], DAE]
+    requires: str
+    description: str
+    methods: dict = field(default_factory=dict)
+
+    def check(self, problem) -> None:
+        """Raise :class:`~servodae.ModelError` if ``problem`` lacks what the reduction needs."""
+        if self.requires == "crane" and not isinstance(problem, CraneProblem):
+            raise ModelError(
+                f"the {self.description} needs a crane in redundant coordinates (CraneProblem); "
+                f"got {type(problem).__name__} {getattr(problem, 'name', '')!r}"
+            )
+        if self.requires == "minimal" and isinstance(problem, CraneProblem) and problem.minimal is None:
+            raise ModelError(
+                f"the {self.description} needs minimal coordinates: give the crane model a coordinate map "
+                "minimal=(mu, phi) with q = phi(mu) (15)"
+            )
+
+
+def _servo(problem) -> ServoProblem:
+    return problem if isinstance(problem, ServoProblem) else problem.to_minimal()
+
+
+def _split(problem):
+    return getattr(problem, "minimal_split", None)
+
+
+def _minimal(problem) -> DAE:
+    return minimal_form(_servo(problem), split=_split(problem))
+
+
+def _minimal_index5(problem) -> DAE:
+    return minimal_index5_form(_servo(problem))
+
+
+def _projection(problem) -> DAE:
+    return projection_form(_servo(problem), split=_split(problem))
+
+
+_BDF = {f"bdf{k}": f"bdf{k}" for k in range(2, 6)}
+
+#: The registry of reductions (the paper's forms), in the order of Fig. 1.
+REDUCTIONS: dict[str, Reduction] = {
+    r.name: r
+    for r in [
+        Reduction(
+            "flat",
+            flat_form,
+            "crane",
+            "index-1 form (13a)-(13d)",
+            {"block": "flat"},
+        ),
+        Reduction(
+            "redundant",
+            redundant_form,
+            "crane",
+            "index-3 form (25a)-(25c) in redundant coordinates",
+            {"be": "be-redundant", **_BDF, "radau": "radau"},
+        ),
+        Reduction("minimal", _minimal, "minimal", "index-3 form (21a)-(21e) in minimal coordinates", {"be": "be-minimal", "radau": "radau-minimal"}),
+        Reduction(
+            "projection",
+            _projection,
+            "minimal",
+            "projected index-3 form (P1)-(P3) of Blajer and Kolodziejczyk",
+            {"be": "projection", "radau": "radau-projection"},
+        ),
+        Reduction("index5", index5_form, "crane", "unreduced index-5 form (2a)-(2c)", {"be": "be-index5", "radau": "radau-index5"}),
+        Reduction("extended", extended_form, "crane", "minimally extended index-3 form (4a)-(4e)"),
+        Reduction("hessenberg", hessenberg_form, "crane", "index-3 form (12a)-(12b)"),
+        Reduction("minimal-index5", _minimal_index5, "minimal", "unreduced index-5 form (23a)-(23b) in minimal coordinates"),
+    ]
+}
+
+
+def get_reduction(name: str) -> Reduction:
+    try:
+        return REDUCTIONS[name]
+    except KeyError:
+        raise ValueError(f"unknown formulation {name!r}; choose one of {sorted(REDUCTIONS)}") from None

@@ -34,21 +34,8 @@ import sympy as sp
 from ..symbolic import DAE, Equation
 from ..errors import ModelError, SplitError
 from ..symbolic import derivative, diff_t, symbol, tidy
-from ..problems import CraneProblem, ServoProblem
 
-__all__ = [
-    "extend",
-    "pivot_split",
-    "index5_form",
-    "extended_form",
-    "redundant_form",
-    "hessenberg_form",
-    "flat_form",
-    "minimal_index5_form",
-    "minimal_form",
-    "minimal_form_from_extended",
-    "null_space_basis",
-]
+__all__ = ["extend", "pivot_split", "sample_point", "null_space_basis", "rows", "roles"]
 
 
 def _hat(s: sp.Symbol) -> sp.Symbol:
@@ -192,76 +179,15 @@ def extend(
     return DAE(name, q1, z, eqs, index, all_dummies, tuple(labels), roles, prob, key=f"{dae.key}|ext{labels}{[s.name for s in q2]}")
 
 
-def _rows(label: str, exprs, names) -> list[Equation]:
+def rows(label: str, exprs, names) -> list[Equation]:
     return [Equation(label, tidy(e), str(n)) for e, n in zip(exprs, names)]
 
 
-def _roles(problem) -> dict:
+def roles(problem) -> dict:
     r = {s: "control" for s in problem.u}
     for s in getattr(problem, "lam", ()):
         r[s] = "multiplier"
     return r
-
-
-# --- redundant coordinates ---------------------------------------------------
-
-
-def index5_form(crane: CraneProblem) -> DAE:
-    """The unreduced index-5 DAEs (2a)-(2c) in redundant coordinates."""
-    qdd = sp.Matrix([derivative(s, 2) for s in crane.q])
-    BT = sp.Matrix.vstack(crane.B1.T, sp.zeros(len(crane.x), crane.a))
-    lam = sp.Matrix(crane.lam)
-    res = crane.M * qdd - crane.f - BT * sp.Matrix(crane.u) + crane.G.T * lam
-    gam = crane.gamma_jet[0]
-    eqs = (
-        _rows("(2a)", res, crane.q)
-        + _rows("(2b)", crane.g, [f"g{i + 1}" for i in range(crane.m)])
-        + _rows("(2c)", sp.Matrix(crane.x) - gam, crane.x)
-    )
-    return DAE("index-5 form (2a)-(2c)", crane.q, crane.u + crane.lam, eqs, 5, roles=_roles(crane), problem=crane, key=f"{crane.name}|2")
-
-
-def extended_form(crane: CraneProblem) -> DAE:
-    """Minimally extended index-3 form (4a)-(4e): dummies ``x_hat``, ``x_tilde``."""
-    d5 = index5_form(crane)
-    return extend(
-        d5,
-        ["(2c)"],
-        name="minimally extended index-3 form (4a)-(4e)",
-        index=3,
-        labels=("(4d)", "(4e)"),
-        relabel={"(2a)": "(4a)", "(2b)": "(4b)", "(2c)": "(4c)"},
-        split=crane.x,
-    )
-
-
-def _eliminate(dae: DAE, labels: Sequence[str]) -> tuple[dict, list[Equation]]:
-    """Solve equations ``var - expr(t) = 0`` for their algebraic variable."""
-    sub, keep = {}, []
-    for e in dae.equations:
-        if e.label in labels:
-            var = [s for s in e.expr.free_symbols if s in dae.z]
-            if len(var) != 1:
-                raise ModelError(f"{e.name} is not explicit in one algebraic variable")
-            (v,) = var
-            sub[v] = sp.solve(e.expr, v)[0]
-        else:
-            keep.append(e)
-    return sub, keep
-
-
-def redundant_form(crane: CraneProblem) -> DAE:
-    """Index-3 form (25a)-(25c): (4a)-(4e) with ``x, x_hat, x_tilde`` eliminated."""
-    d4 = extended_form(crane)
-    sub, keep = _eliminate(d4, ["(4c)", "(4d)", "(4e)"])
-    load = {str(s) for s in crane.x}
-    eqs = []
-    for e in keep:
-        lab = {"(4a)": "(25b)" if e.row in load else "(25a)", "(4b)": "(25c)"}[e.label]
-        eqs.append(Equation(lab, sp.expand(e.expr.xreplace(sub)), e.row))
-    eqs.sort(key=lambda e: e.label)
-    z = tuple(s for s in d4.z if s not in sub)
-    return DAE("index-3 form (25a)-(25c)", d4.q, z, eqs, 3, {}, (), d4.roles, crane, key=f"{crane.name}|25")
 
 
 def null_space_basis(G2: sp.Matrix, point: dict) -> sp.Matrix:
@@ -286,174 +212,3 @@ def null_space_basis(G2: sp.Matrix, point: dict) -> sp.Matrix:
     for i, j in enumerate(cols):
         P2[j, :] = top[i, :]
     return P2
-
-
-def hessenberg_form(crane: CraneProblem) -> DAE:
-    """Index-3 form (12a)-(12b) after eliminating the multipliers.
-
-    ``lambda_bar = (G2 G2^T)^-1 G2 (f2 - M2 gamma'')`` (proof of Prop. 1),
-    ``f1_bar = f1 - G1^T lambda_bar``, ``h_bar = [g; z_bar]`` (7) with
-    ``z_bar = P2^T (f2 - M2 gamma'')`` (6).
-    """
-    parts = crane_blocks(crane)
-    pdd = sp.Matrix([derivative(s, 2) for s in crane.p])
-    res = crane.M1 * pdd - parts["f1_bar"] - crane.B1.T * sp.Matrix(crane.u)
-    names = [f"g{i + 1}" for i in range(crane.m)] + [f"z{i + 1}" for i in range(crane.a - crane.m)]
-    eqs = _rows("(12a)", res, crane.p) + _rows("(12b)", parts["h_bar"], names)
-    return DAE("index-3 form (12a)-(12b)", crane.p, crane.u, eqs, 3, roles=_roles(crane), problem=crane, key=f"{crane.name}|12")
-
-
-def crane_blocks(crane: CraneProblem) -> dict:
-    """The quantities of Assumption 1 and Prop. 1 along the reference.
-
-    Returns a dict with ``G1, G2, P2, z_bar, h_bar, H_bar, P_bar, lambda_bar,
-    f1_bar`` (all with ``x`` replaced by ``gamma``), eqs. (5)-(9), (12).
-    """
-    cached = getattr(crane, "_blocks_cache", None)
-    if cached is not None:
-        return cached
-    gam = crane.gamma_jet
-    sub = dict(zip(crane.x, gam[0]))
-    sub.update(dict(zip([derivative(s) for s in crane.x], gam[1])))
-    G1 = crane.G1.xreplace(sub)
-    G2 = crane.G2.xreplace(sub)
-    f2 = crane.f2.xreplace(sub)
-    rhs = f2 - crane.M2 * gam[2]
-    P2 = null_space_basis(G2, sample_point(crane, crane.p))
-    z_bar = (P2.T * rhs).applyfunc(sp.expand)
-    h_bar = sp.Matrix.vstack(crane.g.xreplace(sub).applyfunc(sp.expand), z_bar)
-    p = sp.Matrix(crane.p)
-    H_bar = h_bar.jacobian(p)
-    # No simplify(): it costs seconds on the rotary crane and the kernels
-    # are CSE-optimized anyway.  For m = 1, (G2 G2^T)^-1 is a scalar division.
-    M1inv = crane.M1.inv() if crane.M1.is_diagonal() else crane.M1.inv(method="LU")
-    P_bar = (H_bar * M1inv * crane.B1.T).applyfunc(sp.cancel)
-    GG = G2 * G2.T
-    GGinv = sp.Matrix([[1 / GG[0, 0]]]) if GG.shape == (1, 1) else GG.inv(method="LU")
-    lam_bar = GGinv * G2 * rhs
-    f1_bar = crane.f1 - G1.T * lam_bar
-    out = dict(G1=G1, G2=G2, P2=P2, z_bar=z_bar, h_bar=h_bar, H_bar=H_bar, P_bar=P_bar, lambda_bar=lam_bar, f1_bar=f1_bar)
-    crane._blocks_cache = out
-    return out
-
-
-def flat_form(crane: CraneProblem) -> DAE:
-    """Second minimal extension (13a)-(13d): index 1.
-
-    Purely algebraic in ``p, p_hat, p_tilde, u`` when ``a = n - a``
-    (Sect. 3.3.1, differentially flat); otherwise the index-1 DAE that keeps
-    the internal dynamics (Remark 6).
-    """
-    d12 = hessenberg_form(crane)
-    split = crane.p if crane.a == len(crane.p) else None
-    return extend(
-        d12,
-        ["(12b)"],
-        name="index-1 form (13a)-(13d)",
-        index=1,
-        labels=("(13c)", "(13d)"),
-        relabel={"(12a)": "(13a)", "(12b)": "(13b)"},
-        split=split,
-    )
-
-
-# --- minimal coordinates -------------------------------------------------------
-
-
-def minimal_index5_form(servo: ServoProblem) -> DAE:
-    """The index-5 DAEs (23a)-(23b) (= (1a)-(1b)) in minimal coordinates."""
-    mdd = sp.Matrix([derivative(s, 2) for s in servo.mu])
-    res = servo.M * mdd - servo.f - servo.B.T * sp.Matrix(servo.u)
-    gam = servo.gamma_jet[0]
-    eqs = _rows("(23a)", res, servo.mu) + _rows("(23b)", servo.s - gam, servo.gamma)
-    return DAE("index-5 form (23a)-(23b)", servo.mu, servo.u, eqs, 5, roles=_roles(servo), problem=servo, key=f"{servo.name}|23")
-
-
-def _minimal_split(servo: ServoProblem, split) -> list:
-    if split is not None:
-        return list(split)
-    C = servo.S
-    cols = pivot_split(C, servo.mu, sample_point(servo, servo.mu), "D phi2 (condition (16))")
-    return [servo.mu[i] for i in cols]
-
-
-def minimal_form(servo: ServoProblem, split: Sequence[sp.Symbol] | None = None) -> DAE:
-    """Minimally extended index-3 form (21a)-(21e) in minimal coordinates.
-
-    The split ``mu = (mu1, mu2)`` with ``D2 phi2`` nonsingular (16) is found
-    by pivoting (Remark 1) unless ``split`` (the symbols of ``mu2``) is given.
-    """
-    d23 = minimal_index5_form(servo)
-    mu2 = _minimal_split(servo, split)
-    d = extend(
-        d23,
-        ["(23b)"],
-        name="minimally extended index-3 form (21a)-(21e)",
-        index=3,
-        labels=("(21d)", "(21c)"),
-        relabel={"(23b)": "(21e)"},
-        split=mu2,
-    )
-    rows2 = {str(s) for s in mu2}
-    eqs = [Equation(("(21b)" if e.row in rows2 else "(21a)") if e.label == "(23a)" else e.label, e.expr, e.row) for e in d.equations]
-    eqs.sort(key=lambda e: e.label)
-    return d.replace(equations=eqs, key=f"{servo.name}|21|{[s.name for s in mu2]}")
-
-
-def minimal_form_from_extended(crane: CraneProblem, split: Sequence[sp.Symbol] | None = None) -> DAE:
-    """The other path of Fig. 1: minimal extension (4a)-(4e) first, then the
-    coordinate map (15) with (18)-(20), and (4a) premultiplied by
-    ``Dphi^T`` to eliminate the multipliers."""
-    servo = crane.to_minimal()
-    mu = list(servo.mu)
-    mu2 = _minimal_split(servo, split)
-    mu1 = [s for s in mu if s not in mu2]
-    _, phi = crane.minimal
-    d4 = extended_form(crane)
-    Dphi = phi.jacobian(sp.Matrix(mu))
-    md = sp.Matrix([_hat(s) if s in mu2 else derivative(s) for s in mu])
-    mdd = sp.Matrix([_tilde(s) if s in mu2 else derivative(s, 2) for s in mu])
-    gterm = diff_t(Dphi, mu) * sp.Matrix([derivative(s) for s in mu])  # (20)
-    gterm = gterm.xreplace({derivative(s): _hat(s) for s in mu2})
-    qd = Dphi * md  # (18a), (19a)
-    qdd = Dphi * mdd + gterm  # (18b), (19b)
-    k = len(crane.p)
-    sub = dict(zip(crane.q, phi))
-    sub.update(dict(zip([derivative(s) for s in crane.p], qd[:k, :])))
-    sub.update(dict(zip([derivative(s, 2) for s in crane.p], qdd[:k, :])))
-    sub.update(dict(zip(crane.x, phi[k:, :])))
-    sub.update(dict(zip([_hat(s) for s in crane.x], qd[k:, :])))
-    sub.update(dict(zip([_tilde(s) for s in crane.x], qdd[k:, :])))
-    a4 = d4.block("(4a)").xreplace(sub)
-    # G Dphi = 0 on the constraint manifold, so the multipliers drop out.
-    GD = (crane.G.xreplace(dict(zip(crane.q, phi))) * Dphi).applyfunc(sp.simplify)
-    if GD != sp.zeros(*GD.shape):
-        raise ModelError("G(phi(mu)) Dphi(mu) is not zero: phi does not parametrize the constraint manifold")
-    proj = (Dphi.T * a4).xreplace({s: 0 for s in crane.lam})
-    eqs = []
-    for i, s in enumerate(mu):
-        eqs.append(Equation("(21b)" if s in mu2 else "(21a)", sp.expand(proj[i]), str(s)))
-    for lab_src, lab in (("(4e)", "(21c)"), ("(4d)", "(21d)"), ("(4c)", "(21e)")):
-        blk = d4.block(lab_src).xreplace(sub)
-        for e, g in zip(blk, crane.gamma):
-            eqs.append(Equation(lab, sp.expand(e), str(g)))
-    z = tuple(mu2) + tuple(_hat(s) for s in mu2) + tuple(_tilde(s) for s in mu2) + crane.u
-    dummies = {}
-    for s in mu2:
-        dummies[_hat(s)] = derivative(s)
-        dummies[_tilde(s)] = derivative(s, 2)
-    roles = {s: "control" for s in crane.u}
-    roles.update({s: "coordinate" for s in mu2})
-    roles.update({d: "dummy" for d in dummies})
-    return DAE(
-        "minimally extended index-3 form (21a)-(21e), via (4) and (15)",
-        tuple(mu1),
-        z,
-        eqs,
-        3,
-        dummies,
-        ("(21c)", "(21d)"),
-        roles,
-        servo,
-        key=f"{crane.name}|21A|{[s.name for s in mu2]}",
-    )

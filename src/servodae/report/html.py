@@ -271,7 +271,7 @@ class _Builder:
         else:
             conv_methods = [m for m in servodae.METHOD_SPECS if m != "flat"]
         from ..analysis.index import analyze as _analyze
-        from ..reductions.projection import compare_projection
+        from ..studies import compare_projection
         from ..verification import verify
 
         analyze = None if self.quick else _analyze
@@ -480,7 +480,7 @@ class _Builder:
 
     def convergence(self, st: Study, method: str) -> None:
         import servodae
-        from ..integrators.base import METHODS
+        from ..integrators import INTEGRATORS as METHODS
 
         crane = self.cranes[st.name]
         res = self.conv.setdefault(st.name, {})

@@ -58,8 +58,14 @@ class DAE:
     roles : dict
         Variable -> ``"control"``, ``"multiplier"``, ``"dummy"``,
         ``"coordinate"``.
-    problem : CraneProblem or ServoProblem
+    problem : CraneProblem or ServoProblem, optional
         The problem the DAE was derived from (parameters, reference).
+    inputs : tuple of Symbol
+        For a DAE that does not come from a problem: the exogenous
+        time-dependent symbols in kernel layout (e.g. a forcing and its
+        derivatives); with a problem, the jets of its reference ``gamma``.
+    params : tuple of Symbol
+        For a DAE that does not come from a problem: its parameter symbols.
     """
 
     name: str
@@ -72,6 +78,8 @@ class DAE:
     roles: dict = field(default_factory=dict)
     problem: Any = None
     key: str = ""
+    inputs: tuple = ()
+    params: tuple = ()
 
     def __post_init__(self) -> None:
         n_eq, n_var = len(self.equations), len(self.q) + len(self.z)
@@ -80,6 +88,16 @@ class DAE:
                 f"{self.name}: {n_eq} equations for {n_var} unknowns "
                 f"(q = {[s.name for s in self.q]}, z = {[s.name for s in self.z]}); the DAE must be square"
             )
+
+    @property
+    def input_symbols(self) -> list:
+        """Exogenous symbols in kernel layout (the ``gam`` array of the kernels)."""
+        return list(self.problem.gamma_symbols) if self.problem is not None else list(self.inputs)
+
+    @property
+    def param_symbols(self) -> list:
+        """Parameter symbols in kernel layout (the ``par`` array of the kernels)."""
+        return list(self.problem.param_symbols) if self.problem is not None else list(self.params)
 
     # -- variables ------------------------------------------------------------
     @property

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis.feasibility import check_feasibility
+from .analysis import check_feasibility
 from .errors import ConvergenceError, InconsistentInitialValuesError, Status
 from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
@@ -129,7 +129,10 @@ def integrate(problem, integrator: str | Integrator, form: str | Formulation, dt
         Initial values ``name -> value``; checked against the consistent
         values computed from the servo constraints and hidden constraints.
     """
-    t = time_grid(problem.reference, dt, t_end)
+    return _integrate_on(problem, integrator, form, time_grid(problem.reference, dt, t_end), initial)
+
+
+def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Solution:
     integ = get_integrator(integrator) if isinstance(integrator, str) else integrator
     f = formulation(problem, form) if isinstance(form, str) else form
     ref = FlatReference(problem)
@@ -188,10 +191,10 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
     if method not in METHOD_SPECS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
     spec = METHOD_SPECS[method]
-    time_grid(problem.reference, dt, t_end)  # dt and t_end first: the cheapest message
+    t = time_grid(problem.reference, dt, t_end)  # dt and t_end first: the cheapest message
     _check_reference_once(problem)
     try:
-        return integrate(problem, spec.integrator, spec.form, dt, t_end, initial)
+        return _integrate_on(problem, spec.integrator, spec.form, t, initial)
     except ConvergenceError as failure:
         # a Newton failure is often an infeasible path in disguise (rope
         # length through zero, Assumption 1 failing): say so if it is one

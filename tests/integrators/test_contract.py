@@ -1,0 +1,114 @@
+"""The integrator contract, measured on DAEs that do not come from a crane.
+
+Every registered integrator (:data:`servodae.integrators.INTEGRATORS`) runs
+on a problem with a closed-form solution, as diffrax's ``test_ode_order``
+and scipy's ``test_ivp`` run every method:
+
+* stepping methods: a forced pendulum in Cartesian coordinates, an index-3
+  Hessenberg DAE whose positions are *not* fixed by the constraint (so their
+  error is a discretization error, unlike the servo forms), with a
+  manufactured forcing that makes ``theta(t) = sin t``, ``lambda(t) = 2 + cos t``
+  its exact solution; the orders declared for positions, velocities and the
+  index-3 variable are fitted over four step sizes;
+* algebraic methods: a block-triangular nonlinear system solved exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from servodae import DAE, Equation, derivative, symbol
+from servodae.formulations import Formulation
+from servodae.integrators import INTEGRATORS, get_integrator
+
+x, y, lam = symbol("x_pc"), symbol("y_pc"), symbol("lambda_pc")
+F1, F2, grav = symbol("F1_pc"), symbol("F2_pc"), symbol("g_pc")
+T_END = 1.2
+DTS = (0.05, 0.025, 0.0125, 0.00625)
+#: Index-3 variables carry a round-off of about 1e3 eps / h^2: an order-5
+#: error meets it below h = 0.03, so order 5 is fitted on larger steps.
+DTS_INDEX3_ORDER5 = (0.06, 0.05, 0.04, 0.03)
+#: BDF's index-3 variables reach their order only after an initial layer
+#: (Brenan, Campbell & Petzold 1989, Thm. 3.2.2): measured after it.
+LAYER = 0.5
+
+
+def exact(t):
+    th, thd, thdd = np.sin(t), np.cos(t), -np.sin(t)
+    X, Y = np.sin(th), -np.cos(th)
+    Xd, Yd = np.cos(th) * thd, np.sin(th) * thd
+    Xdd = -np.sin(th) * thd**2 + np.cos(th) * thdd
+    Ydd = np.cos(th) * thd**2 + np.sin(th) * thdd
+    L = 2.0 + np.cos(t)
+    return dict(x=X, y=Y, xd=Xd, yd=Yd, xdd=Xdd, ydd=Ydd, lam=L)
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    """x'' = -lambda x + F1(t), y'' = -lambda y - g + F2(t), x^2 + y^2 = 1 (index 3)."""
+    eqs = [
+        Equation("(p1)", derivative(x, 2) + lam * x - F1, "x"),
+        Equation("(p2)", derivative(y, 2) + lam * y + grav - F2, "y"),
+        Equation("(p3)", (x**2 + y**2 - 1) / 2, "g"),
+    ]
+    dae = DAE("forced Cartesian pendulum", (x, y), (lam,), eqs, 3, roles={lam: "multiplier"}, inputs=(F1, F2), params=(grav,))
+
+    def jets(t):
+        e = exact(np.asarray(t, dtype=float))
+        return np.stack([e["xdd"] + e["lam"] * e["x"], e["ydd"] + e["lam"] * e["y"] + 9.81], axis=1)
+
+    return Formulation.from_dae(dae, params={"g_pc": 9.81}, jets=jets)
+
+
+def _slope(dts, errs) -> float:
+    return float(np.polyfit(np.log(dts), np.log(errs), 1)[0])
+
+
+STEPPING = [k for k in INTEGRATORS if get_integrator(k).kind == "stepping"]
+ALGEBRAIC = [k for k in INTEGRATORS if get_integrator(k).kind == "algebraic"]
+
+
+def test_registry_is_covered():
+    assert set(STEPPING) | set(ALGEBRAIC) == set(INTEGRATORS)
+    for k in STEPPING:
+        assert set(get_integrator(k).orders) == {"positions", "velocities", "index3"}, k
+
+
+@pytest.mark.parametrize("key", STEPPING)
+def test_declared_orders_on_a_forced_pendulum(pendulum, key):
+    integ = get_integrator(key)
+    errs = {"positions": [], "velocities": [], "index3": []}
+    dts = DTS_INDEX3_ORDER5 if integ.orders["index3"] >= 5 else DTS
+    for dt in dts:
+        t = np.linspace(0.0, T_END, int(round(T_END / dt)) + 1)
+        e0 = exact(t[:1])
+        y0 = np.array([e0["x"][0], e0["y"][0], e0["xd"][0], e0["yd"][0], e0["lam"][0]])
+        Y, stats = integ.integrate(pendulum, t, y0)
+        assert Y.shape == (t.size, 5) and stats.steps == t.size - 1
+        e = exact(t)
+        late = t >= LAYER
+        errs["positions"].append(max(np.max(np.abs(Y[:, 0] - e["x"])), np.max(np.abs(Y[:, 1] - e["y"]))))
+        errs["velocities"].append(max(np.max(np.abs(Y[:, 2] - e["xd"])), np.max(np.abs(Y[:, 3] - e["yd"]))))
+        errs["index3"].append(np.max(np.abs(Y[late, 4] - e["lam"][late])))
+    for what, declared in integ.orders.items():
+        assert _slope(dts, errs[what]) == pytest.approx(declared, abs=0.25), (what, errs[what])
+
+
+@pytest.mark.parametrize("key", ALGEBRAIC)
+def test_algebraic_methods_are_exact(key):
+    """u^3 + u = sin(t) + 2, then w = u^2 + t (block lower triangular)."""
+    u, w, s = symbol("u_bt"), symbol("w_bt"), symbol("s_bt")
+    eqs = [Equation("(b1)", u**3 + u - s - 2, "u"), Equation("(b2)", w - u**2 - s, "w")]
+    dae = DAE("block-triangular test system", (), (u, w), eqs, 1, inputs=(s,))
+    form = Formulation.from_dae(dae, jets=lambda t: np.sin(np.asarray(t, dtype=float))[:, None])
+    t = np.linspace(0.0, 3.0, 61)
+    Y, _ = get_integrator(key).integrate(form, t, np.array([1.0, 0.0]))
+    want = np.array([np.real(r[np.argmin(np.abs(np.imag(r)))]) for r in (np.roots([1, 0, 1, -(np.sin(ti) + 2)]) for ti in t)])
+    assert np.max(np.abs(Y[:, 0] - want)) < 1e-12
+    assert np.max(np.abs(Y[:, 1] - (want**2 + np.sin(t)))) < 1e-12
+
+
+def test_integrators_refuse_a_wrong_start(pendulum):
+    with pytest.raises(ValueError, match="unknowns"):
+        get_integrator("be").integrate(pendulum, np.linspace(0, 1, 11), np.zeros(3))

@@ -1,7 +1,18 @@
-"""Servo-constraint problems: the crane form (2a)-(2c) in redundant
-coordinates and the minimal-coordinate form (1a)-(1b), both derived from
-energies by Lagrange's equations."""
+"""Servo-constraint problems, derived from energies by Lagrange's equations.
 
-from .model import GAMMA_ORDER, Condition, CraneProblem, ServoProblem, gamma_jets, lagrange_equations
+* :class:`CraneProblem` -- the crane form (2a)-(2c) in redundant coordinates;
+* :class:`ServoProblem` -- the minimal-coordinate form (1a)-(1b);
+* :func:`lagrange_equations` -- mass matrix and force vector from energies;
+* :class:`Condition`, :data:`GAMMA_ORDER`, :func:`gamma_jets` -- feasibility
+  conditions and the reference jets of the kernels.
+
+The base class :class:`~servodae.problems.base.ProblemBase` holds what both
+forms share, including the cache of derived quantities.
+"""
+
+from .base import GAMMA_ORDER, Condition, gamma_jets
+from .crane import CraneProblem
+from .lagrange import lagrange_equations
+from .servo import ServoProblem
 
 __all__ = ["GAMMA_ORDER", "Condition", "CraneProblem", "ServoProblem", "gamma_jets", "lagrange_equations"]

@@ -4,6 +4,8 @@ errors, and the user-defined crane of examples/user_crane.py."""
 from __future__ import annotations
 
 import runpy
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +23,9 @@ from servodae import (
     lagrange_equations,
     symbol,
 )
+from servodae.problems.base import ProblemBase
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "user_crane.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "user_crane.py"
 
 xc, th, s, l, x, z = (symbol(n) for n in "x_c theta s l x z".split())
 M_c, m, L, g, r = (symbol(n) for n in "M_c m L g r".split())
@@ -146,6 +149,53 @@ def test_non_physical_parameters():
 def test_with_params_is_a_copy(planar):
     heavy = planar.with_params(m=200.0)
     assert heavy.params[symbol("m")] == 200.0 and planar.params[symbol("m")] == 100.0
+
+
+# --- the cache of derived quantities ------------------------------------------------------------
+
+
+def test_cache_builds_once_and_copies_drop_what_depends_on_the_data():
+    crane = servodae.models.planar()
+    calls = []
+    blocks = crane.cache("_blocks_cache", lambda: calls.append(1) or {"P2": "derived"})
+    assert crane.cache("_blocks_cache", dict) is blocks and calls == [1]
+    assert crane._blocks_cache is blocks  # the attribute other modules read and set
+    crane._inverse_map_fns = ("phi", "Dphi", "gdot")  # set directly, as servodae.reference does
+    crane._feasible_reference = (None, ())
+    for copy in (crane.with_params(m=50.0), crane.with_reference(None)):
+        for name in ProblemBase._DERIVED_CACHES:
+            assert name not in copy.__dict__, name
+        assert copy._inverse_map_fns is crane._inverse_map_fns  # the symbolic model is shared
+        assert copy.cache("_blocks_cache", dict) == {}
+    assert crane._blocks_cache is blocks and crane._feasible_reference == (None, ())
+
+
+def test_cache_refuses_an_unregistered_name():
+    with pytest.raises(ValueError, match="_DERIVED_CACHES"):
+        _crane().cache("_my_cache", dict)
+
+
+def test_presentation_survives_copies():
+    crane = servodae.models.planar()
+    assert crane.presentation is None and CraneProblem.presentation is None
+    crane.presentation = drawing = object()
+    for copy in (crane.with_params(m=50.0), crane.with_reference(None), crane.with_reference(None).with_params(g=9.0)):
+        assert copy.presentation is drawing
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        "servodae.problems.base",
+        "servodae.problems.lagrange",
+        "servodae.problems.crane",
+        "servodae.problems.servo",
+    ],
+)
+def test_module_imports_alone(module):
+    """No import cycle: each module imports first in a fresh interpreter."""
+    done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
 
 
 # --- a user-defined crane ---------------------------------------------------------------------

@@ -1,232 +1,25 @@
-"""Symbolic servo-constraint problems.
-
-Two forms of the same physics, as in the seed paper:
-
-* :class:`CraneProblem` -- redundant coordinates, crane coordinates ``p``,
-  load coordinates ``x``, holonomic constraints ``g(p, x) = 0`` and servo
-  constraints ``x = gamma(t)``, eqs. (2a)-(2c);
-* :class:`ServoProblem` -- minimal coordinates ``mu`` with outputs
-  ``s(mu) = gamma(t)``, eqs. (1a)-(1b) (or (23a)-(23b) when it comes from a
-  crane through a coordinate map (15)).
-
-Both are built from energies by Lagrange's equations
-(:meth:`CraneProblem.from_energies`, :meth:`ServoProblem.from_energies`);
-mass matrices and force vectors are never typed in.
-"""
+"""The crane form (2a)-(2c) of a servo-constraint problem: redundant
+coordinates ``q = (p, x)`` (crane ``p``, load ``x``), holonomic constraints
+``g(p, x) = 0`` and servo constraints ``x = gamma(t)``; its minimal form
+(23a)-(23b) through a coordinate map (15)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Mapping, Sequence
 
 import numpy as np
 import sympy as sp
 
 from ..errors import DimensionError, ModelError, ParameterError
 from ..symbolic import derivative, diff_t, symbol, tidy
+from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params
+from .lagrange import _input_matrix, lagrange_equations
+from .servo import ServoProblem
 
-__all__ = [
-    "Condition",
-    "CraneProblem",
-    "ServoProblem",
-    "lagrange_equations",
-    "gamma_jets",
-]
-
-#: Highest derivative of the reference that any servodae formulation uses
-#: (the flat solution (13) needs gamma up to order 4).
-GAMMA_ORDER = 4
+__all__ = ["CraneProblem"]
 
 
-@dataclass(frozen=True)
-class Condition:
-    """A quantity that must stay positive along a feasible motion.
-
-    ``expr`` is written in the variables of the redundant formulation
-    (``p``, ``x``, multipliers ``lambda``, reference jets).  Example: the cable
-    tension ``lambda * l`` of a crane, or the rope length ``l``.
-    """
-
-    expr: sp.Expr
-    quantity: str
-    remedy: str
-
-
-def _as_symbols(seq, what: str) -> tuple[sp.Symbol, ...]:
-    out = []
-    for s in seq:
-        if isinstance(s, str):
-            s = symbol(s)
-        if not isinstance(s, sp.Symbol):
-            raise ModelError(f"{what} must be SymPy symbols or names, got {s!r}")
-        out.append(s)
-    if len(set(out)) != len(out):
-        raise ModelError(f"{what} contains a symbol twice: {out}")
-    return tuple(out)
-
-
-def _column(expr, n: int | None, what: str) -> sp.Matrix:
-    m = sp.Matrix(expr)
-    if m.shape[1] != 1:
-        m = m.reshape(m.shape[0] * m.shape[1], 1) if 1 in m.shape else m
-    if m.shape[1] != 1:
-        raise DimensionError(f"{what} must be a column vector, got shape {m.shape}")
-    if n is not None and m.shape[0] != n:
-        raise DimensionError(f"{what} must have {n} entries, got {m.shape[0]}")
-    return m
-
-
-def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
-    out: dict[sp.Symbol, float] = {}
-    for k, v in (params or {}).items():
-        key = symbol(k) if isinstance(k, str) else k
-        try:
-            val = float(v)
-        except (TypeError, ValueError):
-            raise ParameterError(f"parameter {key} = {v!r} is not a number") from None
-        if not np.isfinite(val):
-            raise ParameterError(f"parameter {key} = {val} is not finite; give a finite value")
-        out[key] = val
-    return out
-
-
-def _input_matrix(generalized_forces, coords, driven, u, params) -> sp.Matrix:
-    """``B^T`` from the generalized forces of the controls on ``driven``
-    (expressions or strings in the coordinates, controls and parameters),
-    which must be linear in ``u``."""
-    names = {s.name: s for s in (*coords, *u)}
-    names.update({str(k): symbol(str(k)) for k in (params or {})})
-    Q = _column([sp.sympify(e, locals=names) for e in generalized_forces], len(driven), "generalized_forces")
-    BT = Q.jacobian(sp.Matrix(u))
-    if sp.simplify(Q - BT * sp.Matrix(u)) != sp.zeros(len(driven), 1):
-        raise ModelError("generalized_forces must be linear in the controls (no offsets, no products of controls)")
-    return BT
-
-
-def lagrange_equations(T, V, q: Sequence[sp.Symbol]) -> tuple[sp.Matrix, sp.Matrix]:
-    """Mass matrix and force vector of Lagrange's equations.
-
-    For kinetic energy ``T(q, q_dot)`` (quadratic in ``q_dot``) and potential
-    energy ``V(q)``, Lagrange's equations
-    ``d/dt dT/dq_dot - dT/dq + dV/dq = Q`` are written as ``M q'' = f + Q`` with
-
-        M = d^2 T / dq_dot^2,
-        f = dT/dq - (d/dq dT/dq_dot) q_dot - dV/dq.
-
-    Returns
-    -------
-    M : Matrix, shape (n, n)
-    f : Matrix, shape (n, 1)
-    """
-    q = list(q)
-    qd = sp.Matrix([derivative(s) for s in q])
-    T = sp.sympify(T)
-    V = sp.sympify(V)
-    p_mom = sp.Matrix([sp.diff(T, v) for v in qd])
-    M = p_mom.jacobian(qd)
-    if any(s in qd.free_symbols for s in M.free_symbols):
-        raise ModelError("kinetic energy must be quadratic in the velocities (its Hessian depends on them)")
-    dTdq = sp.Matrix([sp.diff(T, s) for s in q])
-    dVdq = sp.Matrix([sp.diff(V, s) for s in q])
-    if any(s in qd.free_symbols for s in V.free_symbols):
-        raise ModelError("potential energy must not depend on velocities")
-    f = dTdq - p_mom.jacobian(sp.Matrix(q)) * qd - dVdq
-    return M.applyfunc(sp.expand), f.applyfunc(sp.expand)
-
-
-def gamma_jets(gamma: Sequence[sp.Symbol], order: int = GAMMA_ORDER) -> list[sp.Matrix]:
-    """``[gamma, gamma', ..., gamma^(order)]`` as column matrices of symbols."""
-    return [sp.Matrix([derivative(s, k) for s in gamma]) for k in range(order + 1)]
-
-
-class _ProblemBase:
-    """What both problem forms share: parameters, reference, naming."""
-
-    name: str
-    params: dict[sp.Symbol, float]
-    gamma: tuple[sp.Symbol, ...]
-    u: tuple[sp.Symbol, ...]
-    reference: Any
-    initial_guess: dict[sp.Symbol, float]
-
-    @property
-    def a(self) -> int:
-        """Number of controls = number of servo constraints."""
-        return len(self.u)
-
-    @cached_property
-    def gamma_jet(self) -> list[sp.Matrix]:
-        """Symbols of gamma and its derivatives up to order 4."""
-        return gamma_jets(self.gamma)
-
-    @property
-    def gamma_symbols(self) -> list[sp.Symbol]:
-        """Flat list ``[gamma^(k)_i for k in 0..4 for i in 0..a-1]`` (kernel layout)."""
-        return [s for m in self.gamma_jet for s in m]
-
-    def param_values(self) -> np.ndarray:
-        return np.array([self.params[k] for k in self.param_symbols], dtype=float)
-
-    @property
-    def param_symbols(self) -> list[sp.Symbol]:
-        return sorted(self.params, key=lambda s: s.name)
-
-    def with_reference(self, reference, initial_guess=None) -> "_ProblemBase":
-        """A copy of the problem with another reference trajectory (and an
-        initial guess near its start, which selects the solution branch)."""
-        import copy
-
-        new = copy.copy(self)
-        new._drop_caches()
-        new.reference = reference
-        if initial_guess is not None:
-            new.initial_guess = {symbol(k) if isinstance(k, str) else k: float(v) for k, v in initial_guess.items()}
-        new._check_reference()
-        return new
-
-    def with_params(self, **values: float) -> "_ProblemBase":
-        """A copy of the problem with some parameters changed."""
-        import copy
-
-        new = copy.copy(self)
-        new._drop_caches()
-        unknown = [k for k in values if symbol(k) not in self.params]
-        if unknown:
-            raise ParameterError(f"unknown parameter(s) {unknown}; the model has {[s.name for s in self.param_symbols]}")
-        new.params = dict(self.params)
-        new.params.update(_params(values))
-        new._check_physical()
-        return new
-
-    def _drop_caches(self) -> None:
-        """A copy must not share what was derived for the original: pivots
-        chosen at its t0, compiled formulations, feasibility results."""
-        for k in ("_blocks_cache", "_feasible_reference", "_formulations"):
-            self.__dict__.pop(k, None)
-
-    def _check_reference(self) -> None:
-        ref = self.reference
-        if ref is None:
-            return
-        dim = getattr(ref, "dim", None)
-        if dim != self.a:
-            raise DimensionError(
-                f"reference trajectory has dimension {dim} but the problem has {self.a} servo constraints "
-                f"({', '.join(s.name for s in self.gamma)}); give one reference component per control"
-            )
-
-    def _check_physical(self) -> None:  # pragma: no cover - overridden
-        pass
-
-    def reference_jets(self, t) -> np.ndarray:
-        """Reference derivatives in kernel layout, shape (len(t), 5 * a)."""
-        if self.reference is None:
-            raise ModelError(f"problem {self.name!r} has no reference trajectory; set one with with_reference()")
-        return self.reference.jets(np.atleast_1d(np.asarray(t, dtype=float)), GAMMA_ORDER)
-
-
-class CraneProblem(_ProblemBase):
+class CraneProblem(ProblemBase):
     r"""Servo-constraint problem of a crane in redundant coordinates.
 
     The index-5 DAEs (2a)-(2c) of the seed paper::
@@ -269,6 +62,15 @@ class CraneProblem(_ProblemBase):
         branch (e.g. ``l > 0``) and the pivots of Remark 1.
     conditions : sequence of Condition
         Quantities that must stay positive (cable tension, rope length).
+    name : str, optional
+        Name of the model, in messages and cache keys.
+    description : str, optional
+        One line for reports and the command line.
+
+    References
+    ----------
+    Seed paper, Sect. 3.2, eqs. (2a)-(2c) and Assumption 1; Sect. 4, the
+    coordinate map (15); Sect. 4.1, the minimal form (22a)-(23b).
     """
 
     def __init__(
@@ -330,7 +132,7 @@ class CraneProblem(_ProblemBase):
             raise DimensionError(f"need {a} reference names, got {len(self.gamma)}")
         self.params = _params(params)
         self.reference = reference
-        self.initial_guess = {symbol(k) if isinstance(k, str) else k: float(v) for k, v in (initial_guess or {}).items()}
+        self.initial_guess = _initial_guess(initial_guess)
         self.conditions = tuple(conditions)
         self.minimal = None
         if minimal is not None:
@@ -352,7 +154,7 @@ class CraneProblem(_ProblemBase):
         controls=(),
         generalized_forces=None,
         **kw,
-    ) -> "CraneProblem":
+    ) -> CraneProblem:
         """Build the crane form (2a)-(2c) from energies.
 
         Parameters
@@ -430,6 +232,7 @@ class CraneProblem(_ProblemBase):
 
     @property
     def f(self) -> sp.Matrix:
+        """Force vector ``(f1, f2)`` of (2a)."""
         return self._f
 
     @property
@@ -519,7 +322,7 @@ class CraneProblem(_ProblemBase):
                 )
 
     # -- conversions -------------------------------------------------------------
-    def to_minimal(self) -> "ServoProblem":
+    def to_minimal(self) -> ServoProblem:
         """The minimal-coordinate problem (23a)-(23b) through the map (15).
 
         ``M = Dphi^T M Dphi``, ``h = Dphi^T (f - M d/dt(Dphi) mu')`` (22b) and
@@ -558,102 +361,3 @@ class CraneProblem(_ProblemBase):
             name=self.name,
             crane=self,
         )
-
-
-class ServoProblem(_ProblemBase):
-    r"""Servo-constraint problem in minimal coordinates, (1a)-(1b)::
-
-        M(mu) mu'' = f(mu, mu') + B(mu)^T u     (1a)
-        s(mu) = gamma(t)                        (1b)
-
-    (the seed's (23a) prints ``- B^T u``; ERRATA.md: the sign is ``+``).
-
-    Parameters
-    ----------
-    mu : sequence of Symbol, length f
-    M : Matrix, shape (f, f)
-    f : Matrix, shape (f, 1)
-    B : Matrix, shape (a, f)
-    s : Matrix, shape (a, 1)
-        Outputs ``s(mu)``.
-    u : sequence of Symbol, length a
-    crane : CraneProblem, optional
-        The redundant form this problem was derived from (gives the flat
-        reference and consistent initial values).
-    """
-
-    def __init__(
-        self,
-        mu,
-        M,
-        f,
-        B,
-        s,
-        u,
-        gamma=None,
-        params=None,
-        reference=None,
-        initial_guess=None,
-        name: str = "servo",
-        crane: CraneProblem | None = None,
-    ):
-        self.name = name
-        self.mu = _as_symbols(mu, "minimal coordinates mu")
-        nf = len(self.mu)
-        self.u = _as_symbols(u, "controls u")
-        a = len(self.u)
-        self.M = sp.Matrix(M)
-        if self.M.shape != (nf, nf):
-            raise DimensionError(f"mass matrix must be {nf} x {nf}, got {self.M.shape}")
-        self.f = _column(f, nf, "force vector f")
-        self.B = sp.Matrix(B)
-        if self.B.shape != (a, nf):
-            raise DimensionError(f"input matrix B must be {a} x {nf} (controls x coordinates), got {self.B.shape}")
-        self.s = _column(s, None, "outputs s")
-        if self.s.shape[0] != a:
-            raise DimensionError(
-                f"{self.s.shape[0]} servo constraints but {a} controls; servo constraints need as many controls as outputs"
-            )
-        if a >= nf:
-            raise DimensionError(f"an underactuated problem needs fewer controls ({a}) than degrees of freedom ({nf})")
-        if gamma is None:
-            gamma = [f"y{i + 1}_d" for i in range(a)]
-        self.gamma = _as_symbols(gamma, "reference names gamma")
-        self.params = _params(params)
-        self.reference = reference
-        self.initial_guess = {symbol(k) if isinstance(k, str) else k: float(v) for k, v in (initial_guess or {}).items()}
-        self.crane = crane
-        self._check_reference()
-
-    @classmethod
-    def from_energies(cls, mu, kinetic, potential=0, outputs=(), controls=(), generalized_forces=None, **kw):
-        """Build (1a)-(1b) from energies in minimal coordinates.
-
-        ``generalized_forces`` (length f, linear in the controls) give
-        ``B^T``; ``outputs`` are ``s(mu)``.
-        """
-        mu = _as_symbols(mu, "minimal coordinates mu")
-        u = _as_symbols(controls, "controls u")
-        M, f = lagrange_equations(kinetic, potential, mu)
-        if generalized_forces is None:
-            raise ModelError("give generalized_forces: the generalized forces of the controls on each coordinate")
-        BT = _input_matrix(generalized_forces, mu, mu, u, kw.get("params"))
-        return cls(mu, M, f, BT.T, sp.Matrix(list(outputs)), u, **kw)
-
-    @property
-    def nf(self) -> int:
-        """Number of degrees of freedom ``f``."""
-        return len(self.mu)
-
-    @cached_property
-    def S(self) -> sp.Matrix:
-        """Output Jacobian ``S = Ds`` (Sect. 2)."""
-        return self.s.jacobian(sp.Matrix(self.mu))
-
-    @property
-    def velocities(self) -> tuple[sp.Symbol, ...]:
-        return tuple(derivative(s) for s in self.mu)
-
-    @property
-    def time_dependent(self) -> tuple[sp.Symbol, ...]:
-        return self.mu + self.u + self.gamma

@@ -1,0 +1,295 @@
+"""What both problem forms share: validation of the model data, parameters,
+the reference ``gamma(t)`` in kernel layout, and the cache of derived
+quantities (:class:`ProblemBase`); the feasibility conditions
+(:class:`Condition`)."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, TypeVar
+
+import numpy as np
+import sympy as sp
+
+from ..errors import DimensionError, ModelError, ParameterError
+from ..symbolic import derivative, symbol
+
+__all__ = ["GAMMA_ORDER", "Condition", "ProblemBase", "gamma_jets"]
+
+#: Highest derivative of the reference that any servodae formulation uses
+#: (the flat solution (13) needs gamma up to order 4).
+GAMMA_ORDER = 4
+
+_T = TypeVar("_T")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A quantity that must stay positive along a feasible motion.
+
+    Parameters
+    ----------
+    expr : sympy expression
+        Written in the variables of the redundant formulation (``p``, ``x``,
+        multipliers ``lambda``, reference jets).  Example: the cable tension
+        ``lambda * l`` of a crane, or the rope length ``l``.
+    quantity : str
+        What ``expr`` is, for messages ("cable tension").
+    remedy : str
+        What to change when it is not positive, for messages.
+    """
+
+    expr: sp.Expr
+    quantity: str
+    remedy: str
+
+
+def gamma_jets(gamma: Sequence[sp.Symbol], order: int = GAMMA_ORDER) -> list[sp.Matrix]:
+    """``[gamma, gamma', ..., gamma^(order)]`` as column matrices of symbols.
+
+    Parameters
+    ----------
+    gamma : sequence of Symbol, length a
+        Names of the reference components.
+    order : int, optional
+        Highest derivative (default :data:`GAMMA_ORDER`).
+
+    Returns
+    -------
+    list of Matrix, length order + 1, each of shape (a, 1)
+    """
+    return [sp.Matrix([derivative(s, k) for s in gamma]) for k in range(order + 1)]
+
+
+def _as_symbols(seq, what: str) -> tuple[sp.Symbol, ...]:
+    out = []
+    for s in seq:
+        if isinstance(s, str):
+            s = symbol(s)
+        if not isinstance(s, sp.Symbol):
+            raise ModelError(f"{what} must be SymPy symbols or names, got {s!r}")
+        out.append(s)
+    if len(set(out)) != len(out):
+        raise ModelError(f"{what} contains a symbol twice: {out}")
+    return tuple(out)
+
+
+def _column(expr, n: int | None, what: str) -> sp.Matrix:
+    m = sp.Matrix(expr)
+    if m.shape[1] != 1:
+        m = m.reshape(m.shape[0] * m.shape[1], 1) if 1 in m.shape else m
+    if m.shape[1] != 1:
+        raise DimensionError(f"{what} must be a column vector, got shape {m.shape}")
+    if n is not None and m.shape[0] != n:
+        raise DimensionError(f"{what} must have {n} entries, got {m.shape[0]}")
+    return m
+
+
+def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
+    out: dict[sp.Symbol, float] = {}
+    for k, v in (params or {}).items():
+        key = symbol(k) if isinstance(k, str) else k
+        try:
+            val = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter {key} = {v!r} is not a number") from None
+        if not np.isfinite(val):
+            raise ParameterError(f"parameter {key} = {val} is not finite; give a finite value")
+        out[key] = val
+    return out
+
+
+def _initial_guess(values: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
+    return {symbol(k) if isinstance(k, str) else k: float(v) for k, v in (values or {}).items()}
+
+
+class ProblemBase:
+    """What both problem forms share: parameters, reference, naming, and the
+    quantities derived from them.
+
+    Subclasses (:class:`~servodae.problems.CraneProblem`,
+    :class:`~servodae.problems.ServoProblem`) set the attributes below in
+    ``__init__`` and may override ``_check_physical`` (called by
+    :meth:`with_params`).
+
+    Attributes
+    ----------
+    name : str
+        Name of the model, in messages and cache keys.
+    params : dict of Symbol to float
+        Parameter values.
+    gamma : tuple of Symbol, length a
+        Names of the reference components.
+    u : tuple of Symbol, length a
+        Control names.
+    reference : Trajectory or None
+        Numeric reference ``gamma(t)`` with exact derivatives.
+    initial_guess : dict of Symbol to float
+        Values near the initial configuration (solution branch, pivots).
+
+    Notes
+    -----
+    Derived quantities are cached on the instance under a registered name and
+    cleared in one place, :meth:`_drop_caches` (as ``System._reset_eom_method``
+    does in ``sympy.physics.mechanics``).  There are two kinds:
+
+    * ``_DERIVED_CACHES`` depend on the parameters, the reference or the
+      initial guess (pivots chosen at ``t0``, compiled formulations,
+      feasibility results): every copy made by :meth:`with_params` or
+      :meth:`with_reference` drops them;
+    * ``_MODEL_CACHES`` depend on the symbolic model alone (the lambdified
+      coordinate map): copies share them, as they share the cached
+      properties ``gamma_jet``, ``G`` and ``S``.
+
+    :meth:`cache` returns one, building it on first use.  Modules that set
+    or read the attribute directly (``crane._blocks_cache = blocks``,
+    ``crane.__dict__.setdefault("_formulations", {})``) use the same storage,
+    so both ways agree.  A new cache is one more name in one of the tuples.
+    """
+
+    #: Caches that depend on parameters, reference or initial guess; dropped by copies.
+    _DERIVED_CACHES: tuple[str, ...] = (
+        "_blocks_cache",  # crane_blocks: pivots of Remark 1 at the reference's t0
+        "_feasible_reference",  # reference and parameters already checked for feasibility
+        "_formulations",  # compiled formulations by name
+        "_projection_blocks_cache",  # projection_blocks: pivots at the sample point, by split
+    )
+    #: Caches of the symbolic model alone; shared by copies.
+    _MODEL_CACHES: tuple[str, ...] = ("_inverse_map_fns",)  # lambdified phi, Dphi, d/dt(Dphi) mu'
+
+    presentation = None
+    """Optional object, set by catalogue models, holding the drawing and the
+    captions that the report and the plots use (``None``: generic ones).
+    Copies made by :meth:`with_params` and :meth:`with_reference` keep it."""
+
+    name: str
+    params: dict[sp.Symbol, float]
+    gamma: tuple[sp.Symbol, ...]
+    u: tuple[sp.Symbol, ...]
+    reference: Any
+    initial_guess: dict[sp.Symbol, float]
+
+    @property
+    def a(self) -> int:
+        """Number of controls = number of servo constraints."""
+        return len(self.u)
+
+    @cached_property
+    def gamma_jet(self) -> list[sp.Matrix]:
+        """Symbols of gamma and its derivatives up to order 4."""
+        return gamma_jets(self.gamma)
+
+    @property
+    def gamma_symbols(self) -> list[sp.Symbol]:
+        """Flat list ``[gamma^(k)_i for k in 0..4 for i in 0..a-1]`` (kernel layout)."""
+        return [s for m in self.gamma_jet for s in m]
+
+    @property
+    def param_symbols(self) -> list[sp.Symbol]:
+        """Parameter symbols sorted by name (kernel layout)."""
+        return sorted(self.params, key=lambda s: s.name)
+
+    def param_values(self) -> np.ndarray:
+        """Parameter values in the order of :attr:`param_symbols`, shape (len(params),)."""
+        return np.array([self.params[k] for k in self.param_symbols], dtype=float)
+
+    def reference_jets(self, t) -> np.ndarray:
+        """Reference derivatives in kernel layout, shape (len(t), 5 * a)."""
+        if self.reference is None:
+            raise ModelError(f"problem {self.name!r} has no reference trajectory; set one with with_reference()")
+        return self.reference.jets(np.atleast_1d(np.asarray(t, dtype=float)), GAMMA_ORDER)
+
+    # -- copies ------------------------------------------------------------------
+    def with_reference(self, reference, initial_guess=None) -> ProblemBase:
+        """A copy of the problem with another reference trajectory (and an
+        initial guess near its start, which selects the solution branch).
+
+        Parameters
+        ----------
+        reference : Trajectory
+            With one component per control.
+        initial_guess : mapping, optional
+            Symbol (or name) -> value; default: keep the current guess.
+        """
+        new = copy.copy(self)
+        new._drop_caches()
+        new.reference = reference
+        if initial_guess is not None:
+            new.initial_guess = _initial_guess(initial_guess)
+        new._check_reference()
+        return new
+
+    def with_params(self, **values: float) -> ProblemBase:
+        """A copy of the problem with some parameters changed (by name)."""
+        new = copy.copy(self)
+        new._drop_caches()
+        unknown = [k for k in values if symbol(k) not in self.params]
+        if unknown:
+            raise ParameterError(f"unknown parameter(s) {unknown}; the model has {[s.name for s in self.param_symbols]}")
+        new.params = dict(self.params)
+        new.params.update(_params(values))
+        new._check_physical()
+        return new
+
+    # -- cache -------------------------------------------------------------------
+    def cache(self, name: str, build: Callable[[], _T]) -> _T:
+        """The derived quantity ``name``, built by ``build()`` on first use.
+
+        Parameters
+        ----------
+        name : str
+            A name in ``_DERIVED_CACHES`` or ``_MODEL_CACHES``.
+        build : callable
+            Called without arguments when nothing is cached under ``name``.
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not registered (a copy would not know whether to
+            drop it).
+
+        Examples
+        --------
+        >>> import servodae
+        >>> crane = servodae.models.planar()
+        >>> forms = crane.cache("_formulations", dict)
+        >>> crane.cache("_formulations", dict) is forms
+        True
+        >>> "_formulations" in crane.with_params(m=50.0).__dict__
+        False
+        """
+        if name not in self._DERIVED_CACHES and name not in self._MODEL_CACHES:
+            raise ValueError(
+                f"{name!r} is not a cache of {type(self).__name__}; register it in "
+                "ProblemBase._DERIVED_CACHES (dropped by copies) or _MODEL_CACHES (shared by copies)"
+            )
+        try:
+            return self.__dict__[name]
+        except KeyError:
+            value = self.__dict__[name] = build()
+            return value
+
+    def _drop_caches(self) -> None:
+        """Forget the ``_DERIVED_CACHES``: a copy must not share what was
+        derived for the original (pivots chosen at its t0, compiled
+        formulations, feasibility results)."""
+        for k in self._DERIVED_CACHES:
+            self.__dict__.pop(k, None)
+
+    # -- checks ------------------------------------------------------------------
+    def _check_reference(self) -> None:
+        ref = self.reference
+        if ref is None:
+            return
+        dim = getattr(ref, "dim", None)
+        if dim != self.a:
+            raise DimensionError(
+                f"reference trajectory has dimension {dim} but the problem has {self.a} servo constraints "
+                f"({', '.join(s.name for s in self.gamma)}); give one reference component per control"
+            )
+
+    def _check_physical(self) -> None:
+        """Check the parameters after :meth:`with_params` (none by default)."""

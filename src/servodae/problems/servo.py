@@ -1,0 +1,124 @@
+"""The minimal-coordinate form (1a)-(1b) of a servo-constraint problem:
+coordinates ``mu`` with outputs ``s(mu) = gamma(t)`` ((23a)-(23b) when it
+comes from a crane through a coordinate map (15))."""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import sympy as sp
+
+from ..errors import DimensionError, ModelError
+from ..symbolic import derivative
+from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params
+from .lagrange import _input_matrix, lagrange_equations
+
+if TYPE_CHECKING:
+    from .crane import CraneProblem
+
+__all__ = ["ServoProblem"]
+
+
+class ServoProblem(ProblemBase):
+    r"""Servo-constraint problem in minimal coordinates, (1a)-(1b)::
+
+        M(mu) mu'' = f(mu, mu') + B(mu)^T u     (1a)
+        s(mu) = gamma(t)                        (1b)
+
+    (the seed's (23a) prints ``- B^T u``; the errata of the seed's transcription:
+    the sign is ``+``).
+
+    Parameters
+    ----------
+    mu : sequence of Symbol, length f
+    M : Matrix, shape (f, f)
+    f : Matrix, shape (f, 1)
+    B : Matrix, shape (a, f)
+    s : Matrix, shape (a, 1)
+        Outputs ``s(mu)``.
+    u : sequence of Symbol, length a
+    crane : CraneProblem, optional
+        The redundant form this problem was derived from (gives the flat
+        reference and consistent initial values).
+
+    References
+    ----------
+    Seed paper, Sect. 2, eqs. (1a)-(1b); from a crane, Sect. 4.1, eqs. (22a)-(23b).
+    """
+
+    def __init__(
+        self,
+        mu,
+        M,
+        f,
+        B,
+        s,
+        u,
+        gamma=None,
+        params=None,
+        reference=None,
+        initial_guess=None,
+        name: str = "servo",
+        crane: CraneProblem | None = None,
+    ):
+        self.name = name
+        self.mu = _as_symbols(mu, "minimal coordinates mu")
+        nf = len(self.mu)
+        self.u = _as_symbols(u, "controls u")
+        a = len(self.u)
+        self.M = sp.Matrix(M)
+        if self.M.shape != (nf, nf):
+            raise DimensionError(f"mass matrix must be {nf} x {nf}, got {self.M.shape}")
+        self.f = _column(f, nf, "force vector f")
+        self.B = sp.Matrix(B)
+        if self.B.shape != (a, nf):
+            raise DimensionError(f"input matrix B must be {a} x {nf} (controls x coordinates), got {self.B.shape}")
+        self.s = _column(s, None, "outputs s")
+        if self.s.shape[0] != a:
+            raise DimensionError(
+                f"{self.s.shape[0]} servo constraints but {a} controls; servo constraints need as many controls as outputs"
+            )
+        if a >= nf:
+            raise DimensionError(f"an underactuated problem needs fewer controls ({a}) than degrees of freedom ({nf})")
+        if gamma is None:
+            gamma = [f"y{i + 1}_d" for i in range(a)]
+        self.gamma = _as_symbols(gamma, "reference names gamma")
+        self.params = _params(params)
+        self.reference = reference
+        self.initial_guess = _initial_guess(initial_guess)
+        self.crane = crane
+        self._check_reference()
+
+    @classmethod
+    def from_energies(cls, mu, kinetic, potential=0, outputs=(), controls=(), generalized_forces=None, **kw):
+        """Build (1a)-(1b) from energies in minimal coordinates.
+
+        ``generalized_forces`` (length f, linear in the controls) give
+        ``B^T``; ``outputs`` are ``s(mu)``.
+        """
+        mu = _as_symbols(mu, "minimal coordinates mu")
+        u = _as_symbols(controls, "controls u")
+        M, f = lagrange_equations(kinetic, potential, mu)
+        if generalized_forces is None:
+            raise ModelError("give generalized_forces: the generalized forces of the controls on each coordinate")
+        BT = _input_matrix(generalized_forces, mu, mu, u, kw.get("params"))
+        return cls(mu, M, f, BT.T, sp.Matrix(list(outputs)), u, **kw)
+
+    @property
+    def nf(self) -> int:
+        """Number of degrees of freedom ``f``."""
+        return len(self.mu)
+
+    @cached_property
+    def S(self) -> sp.Matrix:
+        """Output Jacobian ``S = Ds`` (Sect. 2)."""
+        return self.s.jacobian(sp.Matrix(self.mu))
+
+    @property
+    def velocities(self) -> tuple[sp.Symbol, ...]:
+        return tuple(derivative(s) for s in self.mu)
+
+    @property
+    def time_dependent(self) -> tuple[sp.Symbol, ...]:
+        return self.mu + self.u + self.gamma

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -10,9 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from servodae.errors import DimensionError, TrajectorySmoothnessError
-from servodae.trajectories.core import (
+from servodae.trajectories import (
     ANALYTIC,
     PiecewisePolynomial,
+    Trajectory,
     from_samples,
     poly9_profile,
     rest_to_rest,
@@ -90,7 +93,7 @@ def test_derivatives_match_central_differences(name):
 
 
 def _errata_s(t, tau=20.0, tau0=5.0):
-    """s(t) of Sect. 7.4 exactly as corrected in ERRATA.md (independent transcription)."""
+    """s(t) of Sect. 7.4 exactly as corrected in the errata of the seed's transcription (typed in independently)."""
 
     def s_one(t):
         poly = -5 * t**8 / (2 * tau0**7) + 10 * t**7 / tau0**6
@@ -276,3 +279,38 @@ def test_input_validation():
         poly9_profile().evaluate(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="finite"):
         poly9_profile().evaluate([0.1, np.nan])
+
+
+# --- the contract of a new trajectory ---------------------------------------------------------
+
+
+class _Sine(Trajectory):
+    """gamma = sin(t) on [0, pi], only what Trajectory's contract asks for."""
+
+    def __init__(self):
+        self.t0, self.tf, self.dim, self.smoothness = 0.0, np.pi, 1, ANALYTIC
+
+    def _evaluate(self, t, order):
+        return np.array([np.sin(t + j * np.pi / 2) for j in range(order + 1)])[:, None, :]
+
+
+def test_a_trajectory_keeping_the_contract_gets_jets_and_checks():
+    sine = _Sine()
+    t = np.linspace(0.0, np.pi, 7)
+    jets = sine.jets(t, order=4)
+    assert jets.shape == (7, 5)
+    np.testing.assert_allclose(jets[:, 4], np.sin(t), atol=1e-15)  # 4th derivative, kernel layout
+    np.testing.assert_allclose(sine(t[1]), [np.sin(t[1])])
+    sine.require(4, "the flat solution")
+    with pytest.raises(TrajectorySmoothnessError, match="moves"):  # rest_end = 0: not held after tf
+        sine.evaluate(4.0, order=1)
+
+
+@pytest.mark.parametrize(
+    "module",
+    [f"servodae.trajectories.{name}" for name in ("base", "polynomial", "profiles", "waypoints", "samples")],
+)
+def test_module_imports_alone(module):
+    """No import cycle: each module imports first in a fresh interpreter."""
+    done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -1,0 +1,276 @@
+"""Piecewise polynomial paths: exact derivatives from the coefficients,
+smoothness and rest orders measured at the breakpoints, and a compiled Horner
+kernel that writes the solvers' layout."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import DimensionError, ParameterError
+from .base import ANALYTIC, Trajectory, _as_grid, _ordinal
+
+if TYPE_CHECKING:
+    from scipy.interpolate import BSpline
+
+__all__ = ["PiecewisePolynomial"]
+
+# Relative tolerance for "this derivative is continuous / vanishes", measured
+# against the size of the Horner terms that make up the derivative on the
+# piece (plus the round-off floor of _roundoff_floor): well above round-off,
+# well below any genuine jump.
+_RTOL_CONTINUITY = 1e-9
+
+
+def _roundoff_floor(
+    magnitude: ArrayLike, width: ArrayLike, degree: int, j: int
+) -> NDArray[np.float64]:
+    """Round-off level of a j-th derivative of a degree-``degree`` piecewise
+    polynomial with values of size ``magnitude`` on pieces of width ``width``.
+
+    Each differentiation multiplies by at most the degree and divides by the
+    width; 1e3 is a safety factor on the unit round-off.
+    """
+    falling = math.perm(degree, j) if j <= degree else 0
+    return 1e3 * np.finfo(float).eps * falling * np.asarray(magnitude) / np.asarray(width) ** j
+
+
+class PiecewisePolynomial(Trajectory):
+    """Piecewise polynomial path with exact derivatives and measured smoothness.
+
+    On piece ``k``, ``t_k <= t < t_{k+1}`` (the last piece includes ``tf``),
+    component ``i`` is ``sum_p coefficients[k, i, p] * (t - t_k)**p``, the
+    ascending convention of :mod:`numpy.polynomial` in local time.
+
+    Parameters
+    ----------
+    breakpoints : array_like, shape (n+1,)
+        Strictly increasing times ``t_0 < ... < t_n``; ``t0 = t_0``, ``tf = t_n``.
+    coefficients : array_like, shape (n, dim, degree+1)
+        Polynomial coefficients per piece and component.
+
+    Attributes
+    ----------
+    smoothness : int
+        Largest ``k`` such that derivatives 0..k agree at every interior
+        breakpoint to relative tolerance 1e-9 (relative to the size of the
+        terms that make up each derivative); :data:`ANALYTIC` when the pieces
+        join into one polynomial, -1 when the path jumps.
+    rest_start, rest_end : int
+        Number of leading derivatives 1..r vanishing at ``t0`` / ``tf`` (same
+        tolerance; :data:`ANALYTIC` for a constant path).
+
+    Examples
+    --------
+    A ramp whose slope changes from 1 to 2 at t = 1 is C^0:
+
+    >>> path = PiecewisePolynomial([0.0, 1.0, 2.0], [[[0.0, 1.0]], [[1.0, 2.0]]])
+    >>> path.smoothness, path(1.5)
+    (0, array([2.]))
+    """
+
+    def __init__(self, breakpoints: ArrayLike, coefficients: ArrayLike) -> None:
+        breaks = _as_grid(breakpoints, "breakpoints", minimum=2)
+        coefs = np.asarray(coefficients, dtype=float)
+        n = breaks.size - 1
+        if coefs.ndim != 3 or coefs.shape[0] != n or coefs.shape[1] < 1 or coefs.shape[2] < 1:
+            raise DimensionError(
+                f"coefficients must have shape ({n}, dim, degree+1) for {n} pieces, "
+                f"got shape {coefs.shape}"
+            )
+        if not np.all(np.isfinite(coefs)):
+            raise ParameterError("coefficients contain NaN or inf; pass finite coefficients")
+        self._breaks = breaks
+        self.t0, self.tf = float(breaks[0]), float(breaks[-1])
+        self.dim = coefs.shape[1]
+        self.degree = coefs.shape[2] - 1
+        # _derivs[j][k, i, p]: coefficient of x**p in the j-th derivative.
+        self._derivs = [coefs]
+        for _ in range(self.degree):
+            prev = self._derivs[-1]
+            self._derivs.append(prev[..., 1:] * np.arange(1, prev.shape[-1]))
+        self._measure_smoothness()
+
+    def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
+        """As :meth:`Trajectory.jets`; inside ``[t0, tf]`` a compiled Horner
+        loop writes the solvers' layout directly (the reference jets were the
+        largest cost of the flat reference on long grids)."""
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        if times.ndim != 1 or order < 0 or times.size == 0 or not (times.min() >= self.t0 and times.max() <= self.tf):
+            return super().jets(t, order)
+        if getattr(self, "_packed", None) is None:
+            deg = self.degree
+            packed = np.zeros((deg + 1, self._breaks.size - 1, self.dim, deg + 1))
+            for j, c in enumerate(self._derivs):
+                packed[j, :, :, : c.shape[-1]] = c
+            self._packed = packed
+        out = np.zeros((times.size, (order + 1) * self.dim))
+        _pp_kernel()(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
+        return out
+
+    @classmethod
+    def from_bspline(cls, spline: BSpline) -> PiecewisePolynomial:
+        """Convert a (vector-valued) :class:`scipy.interpolate.BSpline`.
+
+        Taylor coefficients are taken at the left end of every knot interval
+        inside the base interval, which is what ``PPoly.from_spline`` does;
+        that function rejects vector-valued splines in current SciPy.
+
+        Parameters
+        ----------
+        spline : BSpline
+            Spline with coefficients of shape (n, dim) or (n,).
+        """
+        k = spline.k
+        breaks = np.unique(spline.t[k : spline.t.size - k])
+        left = breaks[:-1]
+        coefs = [spline(left, nu=j) / math.factorial(j) for j in range(k + 1)]
+        coefs = np.stack([c.reshape(left.size, -1) for c in coefs], axis=-1)
+        return cls(breaks, coefs)
+
+    @property
+    def breakpoints(self) -> NDArray[np.float64]:
+        """Breakpoints, shape (n+1,)."""
+        return self._breaks.copy()
+
+    @property
+    def coefficients(self) -> NDArray[np.float64]:
+        """Coefficients in local time, shape (n, dim, degree+1)."""
+        return self._derivs[0].copy()
+
+    def _horner(
+        self, j: int, piece: NDArray[np.intp], x: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """j-th derivative on the given pieces at local times x, shape (len(x), dim)."""
+        coef = self._derivs[j][piece]
+        result = coef[..., -1]
+        for p in range(coef.shape[-1] - 2, -1, -1):
+            result = result * x[:, None] + coef[..., p]
+        return result
+
+    def _term_scale(
+        self, j: int, piece: NDArray[np.intp], x: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Largest |term| of the j-th derivative at local times x, shape (len(x), dim)."""
+        coef = np.abs(self._derivs[j][piece])
+        powers = np.abs(x)[:, None, None] ** np.arange(coef.shape[-1])
+        return (coef * powers).max(axis=-1)
+
+    def _evaluate(self, t: NDArray[np.float64], order: int) -> NDArray[np.float64]:
+        last = self._breaks.size - 2
+        piece = np.clip(np.searchsorted(self._breaks, t, side="right") - 1, 0, last)
+        x = t - self._breaks[piece]
+        out = np.zeros((order + 1, self.dim, t.size))
+        pieces = np.unique(piece)
+        if pieces.size > 32:
+            for j in range(min(order, self.degree) + 1):
+                out[j] = self._horner(j, piece, x).T
+            return out
+        # Few pieces (the maneuvers): Horner with each piece's coefficients
+        # broadcast instead of gathering a (len(t), dim, degree+1) array per
+        # derivative, which dominated long grids (4x faster at 10^5 points).
+        for k in pieces:
+            sel = np.flatnonzero(piece == k)
+            whole = sel.size == t.size
+            xs = x if whole else x[sel]
+            for j in range(min(order, self.degree) + 1):
+                coef = self._derivs[j][k]  # (dim, degree + 1 - j)
+                r = np.repeat(coef[:, -1:], xs.size, axis=1)
+                for p in range(coef.shape[-1] - 2, -1, -1):
+                    r *= xs
+                    r += coef[:, p : p + 1]
+                if whole:
+                    out[j] = r
+                else:
+                    out[j][:, sel] = r
+        return out
+
+    def _measure_smoothness(self) -> None:
+        """Set smoothness (with the first jump) and the rest orders at both ends."""
+        n = self._breaks.size - 1
+        widths = np.diff(self._breaks)
+        pieces, left, right = np.arange(n), np.arange(n - 1), np.arange(1, n)
+        magnitude = self._term_scale(0, pieces, widths).max(axis=0)
+        # tolerance[j][k, i]: how far the j-th derivative on piece k may be from
+        # "equal" or "zero".  The term scale stays meaningful where the derivative
+        # itself vanishes (rest, cruise phase); the floor covers components whose
+        # derivatives are pure round-off (a constant sampled by a spline).
+        # The floor is taken on the largest component: a component whose
+        # coefficients are round-off of the others (a displacement of 1e-311 m
+        # beside metres) must not be judged on its own, subnormal, scale.
+        tolerance = [
+            _RTOL_CONTINUITY * self._term_scale(j, pieces, widths)
+            + _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), widths[:, None], self.degree, j)
+            for j in range(self.degree + 1)
+        ]
+        self.smoothness, self._jump = ANALYTIC, None
+        for j in range(self.degree + 1):
+            gap = np.abs(
+                self._horner(j, left, widths[:-1]) - self._horner(j, right, np.zeros(n - 1))
+            )
+            allowed = np.maximum(tolerance[j][left], tolerance[j][right])
+            broken = np.flatnonzero((gap > allowed).any(axis=1))
+            if broken.size:
+                self.smoothness, self._jump = j - 1, (float(self._breaks[broken[0] + 1]), j)
+                break
+
+        def rest(piece: int, x: float) -> int:
+            for j in range(1, self.degree + 1):
+                value = np.abs(self._horner(j, np.array([piece]), np.array([x])))[0]
+                if (value > tolerance[j][piece]).any():
+                    return j - 1
+            return ANALYTIC
+
+        self.rest_start = rest(0, 0.0)
+        self.rest_end = rest(n - 1, float(widths[-1]))
+
+    def _smoothness_detail(self) -> str:
+        if self._jump is None:
+            return ""
+        time, j = self._jump
+        what = "value" if j == 0 else f"{_ordinal(j)} derivative"
+        return f" (its {what} jumps at t = {time:.6g} s)"
+
+    def __repr__(self) -> str:
+        return (
+            f"PiecewisePolynomial(t0={self.t0:g}, tf={self.tf:g}, dim={self.dim}, "
+            f"pieces={self._breaks.size - 1}, degree={self.degree}, smoothness={self.smoothness})"
+        )
+
+
+_PP = None
+_prange = range  # numba.prange once the kernel is compiled
+
+
+def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel
+    last = breaks.size - 2
+    deg = packed.shape[-1] - 1
+    for n in _prange(t.size):
+        k = np.searchsorted(breaks, t[n], side="right") - 1
+        if k < 0:
+            k = 0
+        if k > last:
+            k = last
+        x = t[n] - breaks[k]
+        for j in range(order + 1):
+            for i in range(dim):
+                acc = 0.0
+                for p in range(deg - j, -1, -1):
+                    acc = acc * x + packed[j, k, i, p]
+                out[n, j * dim + i] = acc
+
+
+def _pp_kernel():
+    """The compiled Horner loop (Numba, about a second to import, on first use only)."""
+    global _PP
+    if _PP is None:
+        import numba
+
+        global _prange
+        _prange = numba.prange
+        # pointwise independent: both cores share the work on long grids
+        _PP = numba.njit(cache=True, parallel=True)(_pp_jets_py)
+    return _PP

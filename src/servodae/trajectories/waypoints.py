@@ -1,0 +1,69 @@
+"""A path through several waypoints, at rest at the first and the last: an
+interpolating spline of odd degree with vanishing end derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ParameterError
+from .base import _as_grid, _as_samples, _check_order
+from .polynomial import PiecewisePolynomial
+
+__all__ = ["waypoint_path"]
+
+
+def waypoint_path(
+    times: ArrayLike, waypoints: ArrayLike, continuity: int = 4
+) -> PiecewisePolynomial:
+    """Path through waypoints, at rest at the first and last one.
+
+    Each component is the interpolating spline of odd degree
+    ``2*continuity + 1`` with knots at the waypoint times and end conditions
+    "derivatives 1..continuity vanish" at both ends
+    (:func:`scipy.interpolate.make_interp_spline`).  Odd degree makes those
+    ``2*continuity`` end conditions exactly the ones the spline needs, and
+    gives continuity ``2*continuity >= continuity`` at interior waypoints.
+    With two waypoints and ``continuity = 4`` it is the poly9 maneuver of seed
+    eq. (29).  High-degree splines can overshoot between unevenly spaced
+    waypoints; check the path if the spacing varies a lot.
+
+    Parameters
+    ----------
+    times : array_like, shape (K,)
+        Strictly increasing waypoint times, ``K >= 2``.
+    waypoints : array_like, shape (K, dim)
+        Positions; a 1-D array of length K is a scalar path.
+    continuity : int, optional
+        Order up to which the path is continuous and at rest at the ends
+        (default 4, the relative degree of the crane servo constraints).
+
+    Returns
+    -------
+    PiecewisePolynomial
+        ``smoothness >= continuity`` and rest order ``>= continuity`` at both ends.
+
+    Raises
+    ------
+    DimensionError
+        If ``times`` is not 1-D with ``K >= 2`` or ``waypoints`` is not (K, dim).
+    ParameterError
+        If times are not strictly increasing, data are not finite, or
+        ``continuity < 1``.
+
+    Examples
+    --------
+    >>> path = waypoint_path([0.0, 1.0, 3.0], [[0.0, 0.0], [1.0, 2.0], [0.0, 3.0]])
+    >>> bool(path.smoothness >= 4), path(1.0)
+    (True, array([1., 2.]))
+    """
+    grid = _as_grid(times, "times", minimum=2)
+    points = _as_samples(waypoints, "waypoints", grid.size)
+    continuity = _check_order(continuity, "continuity")
+    if continuity < 1:
+        raise ParameterError("continuity must be at least 1 for a path that is at rest at its ends")
+    rest = [(j, np.zeros(points.shape[1])) for j in range(1, continuity + 1)]
+    from scipy.interpolate import make_interp_spline  # lazy: about a second to import
+
+    spline = make_interp_spline(grid, points, k=2 * continuity + 1, bc_type=(rest, rest))
+    return PiecewisePolynomial.from_bspline(spline)

@@ -35,7 +35,7 @@ def formulation(problem, name: str) -> "Formulation":
     process, and on disk: a second process neither derives nor compiles
     again)."""
     reduction = get_reduction(name)
-    cache = problem.__dict__.setdefault("_formulations", {})
+    cache = problem.cache("_formulations", dict)
     if name not in cache:
         reduction.check(problem)
         cache[name] = Formulation(problem, form=name)

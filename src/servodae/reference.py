@@ -127,16 +127,15 @@ def state_from(crane: CraneProblem, vals: dict, jets: np.ndarray, k: int = 0) ->
 
 def _lambdified(crane: CraneProblem):
     """``phi``, ``Dphi`` and ``d/dt(Dphi) mu'`` (20) of the coordinate map (15), vectorized."""
-    hit = getattr(crane, "_inverse_map_fns", None)
-    if hit is None:
+    def build():
         mu, phi = crane.minimal
         Dphi = phi.jacobian(sp.Matrix(mu))
         mud = sp.Matrix([derivative(s) for s in mu])
         gdot = (Dphi * mud).jacobian(sp.Matrix(mu)) * mud
         args = list(mu) + list(mud) + list(crane.param_symbols)
-        hit = tuple(_matrix_function(args, e) for e in (phi, Dphi, gdot))
-        crane._inverse_map_fns = hit
-    return hit
+        return tuple(_matrix_function(args, e) for e in (phi, Dphi, gdot))
+
+    return crane.cache("_inverse_map_fns", build)
 
 
 def minimal_coordinates(crane: CraneProblem, Q: np.ndarray, guess: np.ndarray, order: int = 2) -> np.ndarray:

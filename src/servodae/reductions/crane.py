@@ -104,9 +104,10 @@ def crane_blocks(crane: CraneProblem) -> dict:
     Returns a dict with ``G1, G2, P2, z_bar, h_bar, H_bar, P_bar, lambda_bar,
     f1_bar`` (all with ``x`` replaced by ``gamma``), eqs. (5)-(9), (12).
     """
-    cached = getattr(crane, "_blocks_cache", None)
-    if cached is not None:
-        return cached
+    return crane.cache("_blocks_cache", lambda: _crane_blocks(crane))
+
+
+def _crane_blocks(crane: CraneProblem) -> dict:
     gam = crane.gamma_jet
     sub = dict(zip(crane.x, gam[0]))
     sub.update(dict(zip([derivative(s) for s in crane.x], gam[1])))
@@ -127,9 +128,7 @@ def crane_blocks(crane: CraneProblem) -> dict:
     GGinv = sp.Matrix([[1 / GG[0, 0]]]) if GG.shape == (1, 1) else GG.inv(method="LU")
     lam_bar = GGinv * G2 * rhs
     f1_bar = crane.f1 - G1.T * lam_bar
-    out = dict(G1=G1, G2=G2, P2=P2, z_bar=z_bar, h_bar=h_bar, H_bar=H_bar, P_bar=P_bar, lambda_bar=lam_bar, f1_bar=f1_bar)
-    crane._blocks_cache = out
-    return out
+    return dict(G1=G1, G2=G2, P2=P2, z_bar=z_bar, h_bar=h_bar, H_bar=H_bar, P_bar=P_bar, lambda_bar=lam_bar, f1_bar=f1_bar)
 
 
 def flat_form(crane: CraneProblem) -> DAE:

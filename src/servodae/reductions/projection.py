@@ -160,7 +160,7 @@ def projection_blocks(servo: ServoProblem, split: Sequence[sp.Symbol] | None = N
     mu2 = _minimal_split(servo, split)
     _check_split(servo, mu2)
     # Derived once per problem and split (the rotary crane needs seconds).
-    cache = servo.__dict__.setdefault("_projection_blocks_cache", {})
+    cache = servo.cache("_projection_blocks_cache", dict)
     if tuple(mu2) not in cache:
         cache[tuple(mu2)] = _blocks(servo, mu2)
     return dict(cache[tuple(mu2)])

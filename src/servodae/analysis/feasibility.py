@@ -44,12 +44,12 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 import sympy as sp
 
 from ..errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError, ServoDAEError
+from ..symbolic import matrix_function as _matrix_function
 from ..symbolic import pretty as _pretty
 from ..symbolic import derivative
 from ..problems import GAMMA_ORDER, Condition, CraneProblem
@@ -157,32 +157,6 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
     return out
 
 
-def _function(expr, args: Sequence[sp.Symbol]) -> Callable:
-    """``expr(*args)`` lambdified (memoized); a matrix gives shape (T, rows, cols)."""
-    key = _key("function", sp.sympify(expr) if not isinstance(expr, sp.MatrixBase) else expr, sp.Matrix(list(args)))
-    hit = _CACHE.get(key)
-    if hit is not None:
-        return hit
-    if isinstance(expr, sp.MatrixBase):
-        fn = sp.lambdify(list(args), list(expr), "numpy", cse=True)
-        rows, cols = expr.shape
-
-        def call(*vals):
-            T = np.broadcast_shapes(*[np.shape(v) for v in vals])
-            ent = [np.broadcast_to(np.asarray(e, dtype=float), T) for e in fn(*vals)]
-            return np.moveaxis(np.array(ent).reshape((rows, cols) + T), [0, 1], [-2, -1])
-
-    else:
-        fn = sp.lambdify(list(args), expr, "numpy")
-
-        def call(*vals):
-            T = np.broadcast_shapes(*[np.shape(v) for v in vals])
-            return np.broadcast_to(np.asarray(fn(*vals), dtype=float), T)
-
-    _CACHE[key] = call
-    return call
-
-
 def _evaluate(crane: CraneProblem, expr, vals: dict, jets: np.ndarray):
     """``expr`` (in p, x, velocities, lambda, reference jets, parameters) at the
     times of ``jets`` (shape (T, 5a)), with solution quantities from ``vals`` by name."""
@@ -202,7 +176,9 @@ def _evaluate(crane: CraneProblem, expr, vals: dict, jets: np.ndarray):
     if not args:
         data = [np.zeros(jets.shape[0])]
         args = [sp.Dummy()]
-    return _function(expr, args)(*data)
+    if isinstance(expr, sp.MatrixBase):
+        return _matrix_function(args, expr)(*data)
+    return _matrix_function(args, sp.Matrix([expr]))(*data)[:, 0, 0]
 
 
 # --- the checks ---------------------------------------------------------------------

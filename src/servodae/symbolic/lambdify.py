@@ -1,8 +1,10 @@
-"""Small numeric helpers shared by the analysis, feasibility and solution
-code (not the fast path: that is generated and compiled in ``_codegen``)."""
+"""The lambdify wrapper shared by the analysis, feasibility and reference
+code, and the pretty-printer of reference derivatives (not the fast path:
+that is generated and compiled in :mod:`servodae.codegen`)."""
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -14,8 +16,37 @@ __all__ = ["matrix_function", "pretty"]
 
 
 def matrix_function(args: Sequence[sp.Symbol], mat: sp.Matrix):
-    """Vectorized ``mat(args)``: array arguments of shape (T,) give an array
-    of shape (T, rows, cols); scalars give (rows, cols)."""
+    """Vectorized ``mat(args)``, memoized on ``(args, mat)``.
+
+    Parameters
+    ----------
+    args : sequence of Symbol
+        The arguments, in call order.
+    mat : Matrix, shape (rows, cols)
+        A scalar expression is wrapped as ``Matrix([expr])`` by the caller.
+
+    Returns
+    -------
+    callable
+        ``call(*vals)``: array arguments broadcasting to shape (T,) give an
+        array of shape (T, rows, cols); scalars give (rows, cols).
+
+    Examples
+    --------
+    >>> x, y = sp.symbols("x y")
+    >>> f = matrix_function([x, y], sp.Matrix([[x + y, x * y]]))
+    >>> f(np.array([1.0, 2.0]), 3.0).shape
+    (2, 1, 2)
+    >>> f(1.0, 3.0).tolist()
+    [[4.0, 3.0]]
+    """
+    return _compiled(tuple(args), sp.ImmutableMatrix(mat))
+
+
+@lru_cache(maxsize=512)
+def _compiled(args: tuple, mat: sp.ImmutableMatrix):
+    # the same blocks are evaluated again and again (every check of every
+    # maneuver of a model): lambdify with CSE costs far more than a call
     fn = sp.lambdify(list(args), list(mat), "numpy", cse=True)
     shape = mat.shape
 

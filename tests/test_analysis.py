@@ -10,7 +10,7 @@ import pytest
 
 import servodae
 from servodae import AssumptionError, CraneProblem, SplitError, derivative, symbol
-from servodae.analysis.index import (
+from servodae.analysis import (
     Assumption1Report,
     analyze,
     check_assumption1,

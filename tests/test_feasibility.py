@@ -17,7 +17,7 @@ from servodae import (
     ParameterError,
     TrajectorySmoothnessError,
 )
-from servodae.analysis.feasibility import check_feasibility, det_factors
+from servodae.analysis import check_feasibility, det_factors
 
 G = servodae.models.GRAVITY
 POLY9_MAX_ACC = 9.372  # max |s''| of the degree-9 profile (29) on [0, 1]

@@ -155,7 +155,7 @@ def test_user_crane_example(monkeypatch, capsys):
     """examples/user_crane.py: a luffing boom crane defined from energies runs
     through backward Euler, the flat reference and the analysis."""
     if not hasattr(servodae, "analyze"):  # until servodae/__init__.py re-exports the analysis
-        from servodae.analysis.index import analyze
+        from servodae.analysis import analyze
 
         monkeypatch.setattr(servodae, "analyze", analyze, raising=False)
     ns = runpy.run_path(str(EXAMPLE), run_name="user_crane")

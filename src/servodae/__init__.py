@@ -57,7 +57,7 @@ from .integrators.base import BDF, BackwardEuler, RadauIIA
 from .solution import Solution
 from .verification import Verification, verify
 from .analysis.feasibility import check_feasibility
-from .analysis.index import Assumption1Report, Realization, analyze, check_assumption1, differentiation_index, realization
+from .analysis import Assumption1Report, Realization, analyze, check_assumption1, differentiation_index, realization
 from .reductions.projection import compare_projection, projection_form
 from .solving import METHOD_SPECS, flat_solution, solve
 from . import models

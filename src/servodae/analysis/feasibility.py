@@ -53,6 +53,8 @@ from ..symbolic import matrix_function as _matrix_function
 from ..symbolic import pretty as _pretty
 from ..symbolic import derivative
 from ..problems import GAMMA_ORDER, Condition, CraneProblem
+from ..reductions.extension import crane_blocks
+from ..reference import FlatReference
 
 __all__ = ["check_feasibility", "DetFactor", "det_factors"]
 
@@ -125,8 +127,6 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
     >>> [(f.text, f.reference_only) for f in det_factors(servodae.models.planar())]
     [('l', False), ("g + z''_d", True)]
     """
-    from ..reductions.extension import crane_blocks
-
     H = crane_blocks(crane)["H_bar"]
     if H.rows != H.cols:
         return []
@@ -287,8 +287,6 @@ def _flat_along(crane: CraneProblem, t: np.ndarray, jets: np.ndarray) -> dict:
     """The flat solution (13) at ``t`` (its own condition checks raise
     InfeasibleTrajectoryError); a breakdown of Newton's method is explained
     by the quantity that was going to zero."""
-    from ..reference import FlatReference
-
     flat = FlatReference(crane)
     try:
         return flat(t)
@@ -312,8 +310,6 @@ def _check_conditions(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals
 def _check_assumption1(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals: dict, cond_limit: float) -> None:
     """Light check of Assumption 1 along the flat solution: full rank of ``G2``
     and ``H_bar`` (8), condition number of ``P_bar`` (9)."""
-    from ..reductions.extension import crane_blocks
-
     blocks = crane_blocks(crane)
     for name, eq in (("G2", "(2a)"), ("H_bar", "(8)")):
         S = np.linalg.svd(_evaluate(crane, blocks[name], vals, jets), compute_uv=False)

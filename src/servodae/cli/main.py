@@ -366,7 +366,7 @@ def cmd_analyze(args) -> int:
         raise UserError(f"unknown form {bad[0]!r} for --forms; choose from {', '.join(FORMS)}")
     crane = _model_from_args(args)
     out = []
-    from ..analysis.index import analyze
+    from ..analysis import analyze
 
     out.append(analyze(crane).rstrip())
     tty = sys.stderr.isatty()

@@ -270,7 +270,7 @@ class _Builder:
             conv_methods = list(QUICK_METHODS)
         else:
             conv_methods = [m for m in servodae.METHOD_SPECS if m != "flat"]
-        from ..analysis.index import analyze as _analyze
+        from ..analysis import analyze as _analyze
         from ..reductions.projection import compare_projection
         from ..verification import verify
 

@@ -18,7 +18,7 @@ from typing import Mapping
 import numpy as np
 import sympy as sp
 
-from ..errors import AssumptionError, InfeasibleTrajectoryError, ModelError, SplitError
+from ..errors import AssumptionError, InfeasibleTrajectoryError, ModelError, ServoDAEError, SplitError
 from ..problems import CraneProblem
 from ..reductions.extension import crane_blocks
 from ..reference import FlatReference
@@ -151,34 +151,53 @@ def _det_factors(P_bar: sp.Matrix, params) -> list:
     return [f for f, _ in facs if not f.free_symbols <= set(params)]
 
 
-def _solve_h_bar(crane: CraneProblem, blocks: dict, times: np.ndarray):
-    """``p`` from (13b) ``h_bar(t, p) = 0`` by Newton's method continued in time
-    (used when the flat solver refuses the trajectory); ``nan`` where it fails."""
-    args = list(crane.p) + crane.gamma_symbols + crane.param_symbols
-    f_h = _matrix_function(args, blocks["h_bar"])
-    f_H = _matrix_function(args, blocks["H_bar"])
-    ref = crane.reference
-    grid = np.union1d(np.linspace(ref.t0, max(times.max(), ref.t0), 401), times)
-    jets = crane.reference_jets(grid)
-    par = list(crane.param_values())
-    p = np.array([crane.initial_guess.get(s, 1.0) for s in crane.p])
-    out = np.full((grid.size, p.size), np.nan)
-    prev = None
-    for k in range(grid.size):
-        x = p if prev is None else 2 * p - prev  # linear extrapolation keeps the branch
-        ok = False
-        for _ in range(30):
-            r = f_h(*x, *jets[k], *par).ravel()
-            dx = np.linalg.lstsq(f_H(*x, *jets[k], *par), -r, rcond=None)[0]
-            x = x + dx
-            if np.max(np.abs(dx)) < 1e-12 * (1 + np.max(np.abs(x))):
-                ok = np.max(np.abs(f_h(*x, *jets[k], *par))) < 1e-8 * (1 + np.max(np.abs(x)))
-                break
-        if ok and np.all(np.isfinite(x)):
-            out[k] = x
-            prev, p = p, x
-    idx = np.searchsorted(grid, times)
-    return out[idx]
+def _solved_prefix(flat: FlatReference, t: np.ndarray) -> int:
+    """The largest ``n`` for which ``flat(t[:n])`` works, given that
+    ``flat(t)`` does not (bisection; 0 if not even ``t[0]`` works)."""
+    lo, hi = 0, t.size
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        try:
+            flat(t[:mid])
+            lo = mid
+        except (ServoDAEError, ArithmeticError):
+            hi = mid
+    return lo
+
+
+def _without_conditions(crane: CraneProblem) -> CraneProblem:
+    """The same model without its admissibility conditions (the compiled flat
+    solve stops at the first time one of them fails)."""
+    return CraneProblem(
+        crane.p, crane.x, crane.M, crane.f, crane.B1, crane.g, crane.u, lam=crane.lam, gamma=crane.gamma,
+        params=crane.params, reference=crane.reference, minimal=crane.minimal, initial_guess=crane.initial_guess,
+        name=crane.name, description=crane.description, minimal_split=crane.minimal_split,
+    )
+
+
+def _flat_path(crane: CraneProblem, times: np.ndarray, notes: list) -> tuple[np.ndarray, np.ndarray]:
+    """``p`` and ``p'`` of the flat solution (13a)-(13d) at ``times``, shape (T, n - a) each.
+
+    When the flat solver refuses the trajectory because a condition of the
+    model fails (a cable that would push), (13) is solved again without the
+    conditions, so that the report can say where Assumption 1 fails and
+    why; ``nan`` from the first time where even that breaks down.
+    """
+    names = [s.name for s in crane.p] + [s.name + "_hat" for s in crane.p]
+    try:
+        vals = FlatReference(crane)(times)
+    except (InfeasibleTrajectoryError, ArithmeticError) as err:
+        notes.append(f"the flat solver refused the trajectory ({str(err).split(';')[0]}); p solved from (13b) alone")
+        flat = FlatReference(_without_conditions(crane))
+        try:
+            vals = flat(times)
+        except (ServoDAEError, ArithmeticError):
+            n = _solved_prefix(flat, times)
+            part = flat(times[:n]) if n else {}
+            vals = {k: np.concatenate([part.get(k, []), np.full(times.size - n, np.nan)]) for k in names}
+    k = len(crane.p)
+    Y = np.column_stack([vals[n] for n in names])
+    return Y[:, :k], Y[:, k:]
 
 
 def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, path: Mapping | None = None) -> Assumption1Report:
@@ -203,9 +222,10 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
         Condition number above which ``H_bar`` or ``P_bar`` counts as singular.
     path : mapping, optional
         Crane coordinates by name at ``times`` (e.g. a :class:`Solution`'s
-        values); default: the flat solution.  When the flat solver refuses
-        the trajectory (a cable that would push), ``p`` is solved from
-        (13b) alone.
+        values; with ``s_dot``, ... also their velocities); default: the
+        flat solution.  When the flat solver refuses the trajectory (a
+        cable that would push), (13) is solved without the model's
+        conditions.
 
     Returns
     -------
@@ -249,13 +269,7 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
         if all(s.name + "_dot" in path for s in crane.p):
             pdot = np.column_stack([np.asarray(path[s.name + "_dot"], dtype=float) for s in crane.p])
     else:
-        try:
-            vals = FlatReference(crane)(times)
-            P = np.column_stack([vals[s.name] for s in crane.p])
-            pdot = np.column_stack([vals[s.name + "_hat"] for s in crane.p])
-        except (InfeasibleTrajectoryError, ArithmeticError) as err:
-            notes.append(f"the flat solver refused the trajectory ({str(err).split(';')[0]}); p solved from (13b) alone")
-            P = _solve_h_bar(crane, blocks, times)
+        P, pdot = _flat_path(crane, times, notes)
     jets = crane.reference_jets(times)
     par = crane.param_values()
     args = list(crane.p) + crane.gamma_symbols + crane.param_symbols
@@ -355,7 +369,8 @@ def _sign_changes(crane, blocks, P, jets, par, times, known):
     for f in facs:
         fn = _matrix_function(args, sp.Matrix([f]))
         vals = fn(*P.T, *jets.T, *par)[:, 0, 0]
-        vals = np.where(known, vals, np.nan)
+        if f.free_symbols & set(crane.p):
+            vals = np.where(known, vals, np.nan)  # a factor of the reference alone is known everywhere
         good = np.flatnonzero(np.isfinite(vals))
         if good.size < 2:
             continue

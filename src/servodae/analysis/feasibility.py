@@ -48,13 +48,14 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from ..errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError, ServoDAEError
+from ..errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError
 from ..symbolic import matrix_function as _matrix_function
 from ..symbolic import pretty as _pretty
 from ..symbolic import derivative
 from ..problems import GAMMA_ORDER, Condition, CraneProblem
 from ..reductions.extension import crane_blocks
 from ..reference import FlatReference
+from .assumption1 import _solved_prefix
 
 __all__ = ["check_feasibility", "DetFactor", "det_factors"]
 
@@ -254,14 +255,7 @@ def _explain_breakdown(crane: CraneProblem, flat, t: np.ndarray, jets: np.ndarra
     """Newton broke down somewhere in the flat solve of ``t``: find the last
     time it works and name the condition or det H_bar factor that was going
     to zero there.  Returns without raising if nothing was."""
-    lo, hi = 0, t.size  # flat(t[:hi]) fails; find the longest prefix that works
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        try:
-            flat(t[:mid])
-            lo = mid
-        except (ServoDAEError, ArithmeticError):
-            hi = mid
+    lo = _solved_prefix(flat, t)
     if lo < 2:
         return
     vals = flat(t[:lo])

@@ -146,8 +146,10 @@ def test_trolley_through_the_slewing_axis():
 
 
 def test_condition_number_limit():
-    with pytest.raises(AssumptionError, match=r"P_bar \(9\) is nearly singular"):
-        check_feasibility(servodae.models.planar(), cond_limit=1.0)
+    """The limit of check_assumption1 (cond(P_bar) is 24.5 at rest); it is also
+    the inverse rank tolerance, so a limit of 1 would make every matrix rank deficient."""
+    with pytest.raises(AssumptionError, match=r"^Assumption 1 fails at t = 0 s: P̄ \(9\) is singular \(cond 24.5 > 10\)"):
+        check_feasibility(servodae.models.planar(), cond_limit=10.0)
 
 
 # --- reference, parameters, times ------------------------------------------------------

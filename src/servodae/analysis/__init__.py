@@ -8,10 +8,10 @@ from .index import differentiation_index
 from .realization import Realization, realization
 
 # Assumption 1 along the trajectory (Sect. 3.2.1)
-from .assumption1 import Assumption1Report, check_assumption1
+from .assumption1 import Assumption1Report, check_assumption1, det_factors
 
 # before solving
-from .feasibility import check_feasibility, det_factors
+from .feasibility import check_feasibility
 
 # the text report of ``servodae analyze``
 from .summary import analyze

@@ -1,17 +1,32 @@
 """Assumption 1 of the seed paper along a trajectory (Sect. 3.2.1).
 
-:func:`check_assumption1` evaluates ``M1`` positive definite, ``G2`` of full
-rank, ``P2`` (5), ``z_bar`` (6), ``h_bar`` (7), ``H_bar`` (8) and ``P_bar``
-(9) along the flat solution, with the first time where it fails and why.
+Assumption 1 asks, at every time of the maneuver, for
+
+* ``M1(p)`` positive definite and ``G2`` (2a) of full rank ``m``, so that a
+  null-space basis ``P2`` (5) of rank ``a - m`` exists;
+* ``H_bar = d h_bar / dp`` (8) of full rank ``a``, with ``h_bar`` (7) built
+  from ``g`` and ``z_bar`` (6);
+* ``P_bar = H_bar M1^-1 B1^T`` (9) invertible.
+
+:func:`check_assumption1` is the one implementation of these checks: the
+text report of ``servodae analyze`` shows its :class:`Assumption1Report`,
+and :func:`~servodae.check_feasibility` raises its first failure before
+solving.  A matrix counts as singular when its condition number exceeds
+:data:`COND_LIMIT` (or the ``cond_max`` given), and ``P_bar`` also where a
+factor of its determinant (:func:`det_factors`) changes sign between two
+sample times.
 
 References
 ----------
 Seed paper, Assumption 1 and Proposition 1 (Sect. 3.2.1), eqs. (5)-(9),
-(13a)-(13d).
+(10) (``lambda_bar``), (13a)-(13d) (the flat solution giving ``p(t)``),
+(25b) (the force on the load); Sects. 6.1 and 7.1 (``l > 0`` and
+``g + z''_d > 0`` for both cranes).
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -26,28 +41,168 @@ from ..symbolic import derivative
 from ..symbolic import matrix_function as _matrix_function
 from ..symbolic import pretty as _pretty
 
-__all__ = ["Failure", "Assumption1Report", "check_assumption1"]
+__all__ = ["COND_LIMIT", "DetFactor", "det_factors", "Failure", "Assumption1Report", "check_assumption1"]
+
+#: Condition number above which ``H_bar`` (8) or ``P_bar`` (9) counts as
+#: singular; ``1 / COND_LIMIT`` (relative to the largest singular value) is
+#: the rank tolerance of ``G2``, ``P2`` and ``H_bar``.  ``P_bar`` determines
+#: the controls from the hidden constraints (12b): a condition number kappa
+#: costs about ``log10(kappa)`` of the 16 digits of double precision, so
+#: 1e10 still leaves about six significant digits in the controls, more than
+#: the reports print; beyond it a sample is within round-off of a singular
+#: point.  (A singular ``P_bar`` between two samples is found by the sign
+#: changes of the factors of its determinant, not by this limit.)
+COND_LIMIT = 1e10
 
 
-
-def _svals(A: np.ndarray) -> np.ndarray:
-    """Singular values of a stack of matrices, shape (T, min(r, c))."""
-    if A.shape[-1] == 0 or A.shape[-2] == 0:
-        return np.zeros(A.shape[:-2] + (0,))
-    return np.linalg.svd(A, compute_uv=False)
+# --- factors of det H_bar ------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class DetFactor:
+    """An irreducible factor of ``det H_bar(t, p)`` (8).
 
-# --- Assumption 1 (Sect. 3.2.1) ----------------------------------------------------
+    Attributes
+    ----------
+    expr : sympy expression
+        In the crane coordinates ``p``, the reference jets and the
+        parameters, e.g. ``g + z_d_ddot`` or ``l``.
+    text : str
+        ``expr`` as written in messages (``g + z''_d``).
+    reference_only : bool
+        True if ``expr`` does not depend on ``p``: then its sign along the
+        maneuver is known before solving.
+    component : int or None
+        Index of the load coordinate whose component of the force on the
+        load, ``M2 gamma'' - f2`` (25b), is a constant multiple of ``expr``.
+    force_text : str
+        That component, e.g. ``m*(g + z''_d)`` (empty if ``component`` is None).
+    """
+
+    expr: sp.Expr
+    text: str
+    reference_only: bool
+    component: int | None = None
+    force_text: str = ""
+
+
+def _load_force(crane: CraneProblem) -> sp.Matrix:
+    """``M2 gamma'' - f2(gamma, gamma')``: the force the constraints (the cable)
+    exert on the load, by the load equation (25b); reference only."""
+    gam = crane.gamma_jet
+    sub = dict(zip(crane.x, gam[0]))
+    sub.update(zip([derivative(s) for s in crane.x], gam[1]))
+    return (crane.M2 * gam[2] - crane.f2.xreplace(sub)).applyfunc(sp.expand)
+
+
+def _vanishing_factors(det: sp.Expr, crane: CraneProblem) -> list[sp.Expr]:
+    """The irreducible factors of a determinant that can vanish: those with
+    a crane coordinate or a reference jet, other than +-1."""
+    jets, p = set(crane.gamma_symbols), set(crane.p)
+    _, factors = sp.factor_list(sp.expand(det))
+    out = []
+    for fac, _mult in factors:
+        if not (fac.free_symbols & (jets | p)):
+            continue  # a constant (parameters only)
+        if sp.simplify(fac - 1) == 0 or sp.simplify(fac + 1) == 0:
+            continue  # e.g. sin(phi)**2 + cos(phi)**2
+        out.append(fac)
+    return out
+
+
+_FACTORS: dict[str, list] = {}
+
+
+def det_factors(crane: CraneProblem) -> list[DetFactor]:
+    """The irreducible factors of ``det H_bar(t, p)`` (8) that can vanish.
+
+    Assumption 1 needs ``H_bar`` nonsingular, i.e. every factor nonzero
+    along the maneuver.  Constants are left out.  Only for ``a = n - a``
+    (square ``H_bar``); otherwise an empty list.  Memoized per model
+    structure.
+
+    Parameters
+    ----------
+    crane : CraneProblem
+
+    Returns
+    -------
+    list of DetFactor
+
+    References
+    ----------
+    Seed paper, eq. (8); Sects. 6.1 and 7.1 (``det H_bar`` of the cranes).
+
+    Examples
+    --------
+    >>> import servodae
+    >>> [(f.text, f.reference_only) for f in det_factors(servodae.models.planar())]
+    [('l', False), ("g + z''_d", True)]
+    """
+    H = crane_blocks(crane)["H_bar"]
+    if H.rows != H.cols:
+        return []
+    F = _load_force(crane)
+    parts = ["det_factors"] + [sp.srepr(e) for e in (H, F, sp.Matrix(crane.p), sp.Matrix(crane.gamma_symbols))]
+    key = hashlib.sha256("\n".join(parts).encode()).hexdigest()
+    hit = _FACTORS.get(key)
+    if hit is not None:
+        return hit
+    params, p = set(crane.params), set(crane.p)
+    out = []
+    for fac in _vanishing_factors(H.det(method="berkowitz"), crane):
+        reference_only = not (fac.free_symbols & p)
+        comp = None
+        if reference_only:
+            for i, Fi in enumerate(F):
+                if Fi != 0 and not (sp.cancel(Fi / fac).free_symbols - params):
+                    comp = i
+                    break
+        force = "" if comp is None else _pretty(sp.factor(F[comp]), crane)
+        out.append(DetFactor(fac, _pretty(fac, crane), reference_only, comp, force))
+    _FACTORS[key] = out
+    return out
+
+
+def _p_bar_factors(crane: CraneProblem, blocks: dict) -> list[sp.Expr]:
+    """The factors of ``det P_bar`` (9) that can vanish.  For ``a = n - a``,
+    ``det P_bar = det H_bar det B1 / det M1`` with ``M1`` positive definite
+    (checked on its own): the factors of ``det H_bar`` and ``det B1``.
+    Otherwise those of the numerator of ``det P_bar`` itself."""
+    def numerator(mat):
+        return sp.fraction(sp.together(mat.det(method="berkowitz")))[0]
+
+    if crane.a == len(crane.p):
+        return [f.expr for f in det_factors(crane)] + _vanishing_factors(numerator(crane.B1), crane)
+    try:
+        return _vanishing_factors(numerator(blocks["P_bar"]), crane)
+    except (sp.PolynomialError, NotImplementedError, ValueError):
+        return []
+
+
+# --- the report -----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class Failure:
-    """Where and why a check fails along the trajectory."""
+    """Where and why a check fails along the trajectory.
+
+    Attributes
+    ----------
+    time : float
+    quantity : str
+        What fails, with its value.
+    remedy : str
+    check : str
+        Which part of Assumption 1: ``"p"`` (no solution of (13b)), ``"M1"``,
+        ``"G2"``, ``"P2"``, ``"H_bar"`` or ``"P_bar"``; empty for a
+        condition of the model.
+    """
 
     time: float
     quantity: str
     remedy: str
+    check: str = ""
 
     @property
     def message(self) -> str:
@@ -80,6 +235,8 @@ class Assumption1Report:
     singular_at : float or None
         First time where ``P_bar`` is singular between two sample times (a
         factor of its determinant crosses zero there).
+    eig_M1 : ndarray, shape (T,) or None
+        Smallest eigenvalue of ``M1`` (``nan`` where ``p`` is unknown).
     """
 
     crane: str
@@ -94,6 +251,7 @@ class Assumption1Report:
     cond_max: float
     notes: list = field(default_factory=list)
     singular_at: float | None = None
+    eig_M1: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -140,15 +298,7 @@ class Assumption1Report:
         return "\n".join(lines)
 
 
-def _det_factors(P_bar: sp.Matrix, params) -> list:
-    """Non-constant factors of the numerator of ``det P_bar``: where one of them
-    vanishes, ``P_bar`` is singular -- they say *why*."""
-    try:
-        num, _ = sp.fraction(sp.together(P_bar.det(method="berkowitz")))
-        _, facs = sp.factor_list(sp.trigsimp(num))
-    except (sp.PolynomialError, NotImplementedError, ValueError):
-        return []
-    return [f for f, _ in facs if not f.free_symbols <= set(params)]
+# --- p along the trajectory -------------------------------------------------------------
 
 
 def _solved_prefix(flat: FlatReference, t: np.ndarray) -> int:
@@ -200,7 +350,17 @@ def _flat_path(crane: CraneProblem, times: np.ndarray, notes: list) -> tuple[np.
     return Y[:, :k], Y[:, k:]
 
 
-def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, path: Mapping | None = None) -> Assumption1Report:
+# --- the check --------------------------------------------------------------------------
+
+
+def _svals(A: np.ndarray) -> np.ndarray:
+    """Singular values of a stack of matrices, shape (T, min(r, c))."""
+    if A.shape[-1] == 0 or A.shape[-2] == 0:
+        return np.zeros(A.shape[:-2] + (0,))
+    return np.linalg.svd(A, compute_uv=False)
+
+
+def check_assumption1(crane: CraneProblem, times=None, cond_max: float = COND_LIMIT, path: Mapping | None = None) -> Assumption1Report:
     """Evaluate Assumption 1 along the flat solution.
 
     At each time the crane coordinates ``p(t)`` of the flat solution
@@ -218,8 +378,10 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     crane : CraneProblem
     times : array_like, shape (T,), optional
         Default: 201 points on the reference interval.
-    cond_max : float
-        Condition number above which ``H_bar`` or ``P_bar`` counts as singular.
+    cond_max : float, optional
+        Condition number above which ``H_bar`` or ``P_bar`` counts as
+        singular; ``1 / cond_max`` is the rank tolerance of ``G2``, ``P2``
+        and ``H_bar``.  Default :data:`COND_LIMIT`.
     path : mapping, optional
         Crane coordinates by name at ``times`` (e.g. a :class:`Solution`'s
         values; with ``s_dot``, ... also their velocities); default: the
@@ -237,6 +399,13 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     ------
     AssumptionError
         If ``G2`` does not have full rank symbolically (no ``P2`` exists).
+    ModelError
+        Without a reference trajectory, or for ``a < n - a`` without
+        ``path`` (``p`` is not algebraic in ``t``, Remark 6).
+
+    References
+    ----------
+    Seed paper, Assumption 1, eqs. (5)-(9), (13a)-(13d); Sects. 6.1, 7.1.
 
     Examples
     --------
@@ -296,25 +465,26 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     rank_G2, rank_P2, rank_H = ranks(sv_G2), ranks(sv_P2), ranks(sv_H)
     cond_H, cond_Pb = conds(sv_H), conds(sv_Pb)
     det_Pb = np.where(known, np.linalg.det(np.where(known[:, None, None], Pb, 0.0)), np.nan)
+    sym_M1 = np.where(known[:, None, None], (M1 + np.swapaxes(M1, 1, 2)) / 2, 1.0)
+    eig_M1 = np.where(known, np.linalg.eigvalsh(sym_M1)[:, 0], np.nan)
     a, m = crane.a, crane.m
     failures: list[tuple[float, int, Failure]] = []  # (time, rank of the check, failure)
 
-    def check(bad: np.ndarray, rank: int, quantity, remedy: str) -> None:
+    def check(bad: np.ndarray, rank: int, what: str, quantity, remedy: str) -> None:
         idx = np.flatnonzero(bad)
         if idx.size:
             k = int(idx[0])
-            failures.append((times[k], rank, Failure(float(times[k]), quantity(k), remedy)))
+            failures.append((times[k], rank, Failure(float(times[k]), quantity(k), remedy, what)))
 
-    psd = np.where(known[:, None, None], (M1 + np.swapaxes(M1, 1, 2)) / 2, 1.0)
-    check(~known, 0, lambda k: "h̄(t, p) = 0 (13b) has no regular solution p near the previous one",
+    check(~known, 0, "p", lambda k: "h̄(t, p) = 0 (13b) has no regular solution p near the previous one",
           "the trajectory passes a singularity of (13); check H̄ and P̄ before this time")
-    check(known & (np.linalg.eigvalsh(psd)[:, 0] <= 0), 1, lambda k: "M1 is not positive definite",
+    check(known & (eig_M1 <= 0), 1, "M1", lambda k: "M1 is not positive definite",
           "masses and inertias must be positive")
-    check(known & (rank_G2 < m), 2, lambda k: f"G2 has rank {rank_G2[k]} < m = {m}",
+    check(known & (rank_G2 < m), 2, "G2", lambda k: f"G2 has rank {rank_G2[k]} < m = {m}",
           "the constraint forces on the load are not determined; check g(p, x) and the trajectory")
-    check(known & (rank_P2 < a - m), 3, lambda k: f"the null-space basis P2 (5) has rank {rank_P2[k]} < a - m = {a - m}",
+    check(known & (rank_P2 < a - m), 3, "P2", lambda k: f"the null-space basis P2 (5) has rank {rank_P2[k]} < a - m = {a - m}",
           "z̄ (6) loses an equation there; the trajectory passes a degenerate configuration")
-    check(known & ((rank_H < a) | ~(cond_H <= cond_max)), 5,
+    check(known & ((rank_H < a) | ~(cond_H <= cond_max)), 5, "H_bar",
           lambda k: f"H̄ (8) is rank deficient (rank {rank_H[k]} < a = {a}, cond {cond_H[k]:.3g})",
           "the hidden constraints (12b) do not determine p; change the trajectory")
     violations = []
@@ -329,19 +499,20 @@ def check_assumption1(crane: CraneProblem, times=None, cond_max: float = 1e12, p
     idx = np.flatnonzero(known & ~(cond_Pb <= cond_max))
     if idx.size:
         k = int(idx[0])
-        fail_P = Failure(float(times[k]), f"P̄ (9) is singular (cond {cond_Pb[k]:.3g} > {cond_max:.3g})", _remedy(crane, None, violations))
+        fail_P = Failure(float(times[k]), f"P̄ (9) is singular (cond {cond_Pb[k]:.3g} > {cond_max:.3g})",
+                         _remedy(crane, None, violations), "P_bar")
     for f, t_star, val, v0 in _sign_changes(crane, blocks, P, jets, par, times, known):
         if fail_P is None or t_star < fail_P.time:
             rel = "<=" if v0 > 0 else ">="
             quantity = f"P̄ singular: {_pretty(f, crane)} = {val:.3g} {rel} 0 (it is {v0:.3g} at t = {times[0]:g} s)"
-            fail_P = Failure(t_star, quantity, _remedy(crane, f, violations))
+            fail_P = Failure(t_star, quantity, _remedy(crane, f, violations), "P_bar")
             singular_at = t_star
     if fail_P is not None:
         failures.append((fail_P.time, 4, fail_P))
     failures.sort(key=lambda x: (x[0], x[1]))
     return Assumption1Report(
         crane.name, times, cond_Pb, cond_H, rank_G2, rank_H, det_Pb, [f for *_, f in failures], violations, cond_max, notes,
-        singular_at,
+        singular_at, eig_M1,
     )
 
 
@@ -361,9 +532,7 @@ def _remedy(crane: CraneProblem, factor, violations) -> str:
 def _sign_changes(crane, blocks, P, jets, par, times, known):
     """Factors of ``det P_bar`` that change sign between consecutive times:
     ``(factor, time of the zero, value after it, value at the first time)``."""
-    facs = _det_factors(blocks["P_bar"], crane.params)
-    if not facs:
-        return []
+    facs = _p_bar_factors(crane, blocks)
     args = list(crane.p) + crane.gamma_symbols + crane.param_symbols
     out = []
     for f in facs:
@@ -389,7 +558,7 @@ def _zero_between(crane, f, fn, ta, tb, fa, fb, par) -> float:
     """The zero of a sign-changing factor in ``[ta, tb]``: exact (Brent) when
     it depends on the reference only, linear interpolation otherwise."""
     if not (f.free_symbols & set(crane.p)) and fa != fb:
-        from scipy.optimize import brentq
+        from scipy.optimize import brentq  # lazy: scipy costs 0.3 s at import, and only a failing check needs it
 
         def g(t):
             jt = crane.reference_jets([t])[0]
@@ -404,7 +573,7 @@ def _zero_between(crane, f, fn, ta, tb, fa, fb, par) -> float:
 
 def _condition_values(crane, blocks, P, pdot, jets, par):
     """The model's :class:`~servodae.Condition` expressions along the path
-    (``x -> gamma``, ``lambda -> lambda_bar``)."""
+    (``x -> gamma``, ``lambda -> lambda_bar`` (10))."""
     sub = dict(zip(crane.x, crane.gamma_jet[0]))
     sub.update(dict(zip([derivative(s) for s in crane.x], crane.gamma_jet[1])))
     sub.update(dict(zip(crane.lam, blocks["lambda_bar"])))
@@ -419,4 +588,3 @@ def _condition_values(crane, blocks, P, pdot, jets, par):
         vals = _matrix_function(args, sp.Matrix([e]))(*P.T, *Pd.T, *jets.T, *par)[:, 0, 0]
         out.append(((c.quantity, c.remedy), vals))
     return out
-

@@ -11,7 +11,7 @@ clearest message:
    solution (13a)-(13d) uses (:class:`~servodae.TrajectorySmoothnessError`);
 3. **reference-only factors of det H_bar** -- the irreducible factors of
    ``det H_bar(t, p)`` (8) that depend on the reference alone, e.g.
-   ``g + z''_d`` for both cranes of the seed (:func:`det_factors`).
+   ``g + z''_d`` for both cranes of the seed (:func:`~servodae.analysis.det_factors`).
    Assumption 1 needs them nonzero, and being continuous in ``t`` they must
    keep the sign they have at ``t0``.  When such a factor is a constant
    multiple of a component of the force the cable exerts on the load,
@@ -27,11 +27,15 @@ clearest message:
    method breaks down on the way (a condition or a factor of ``det H_bar``
    reaching zero, e.g. the load rising to the rail or the trolley passing
    the slewing axis), the message names the quantity that went to zero;
-5. **Assumption 1** along the flat solution: ``G2`` and ``H_bar`` (8) of full
-   rank, ``P_bar`` (9) invertible with condition number below a limit
-   (:class:`~servodae.AssumptionError`);
+5. **Assumption 1** along the flat solution, by the check that
+   ``servodae analyze`` reports (:func:`~servodae.check_assumption1`):
+   ``G2``, ``P2`` (5) and ``H_bar`` (8) of full rank, ``P_bar`` (9)
+   invertible -- condition number below
+   :data:`~servodae.analysis.assumption1.COND_LIMIT` and no factor of its
+   determinant changing sign (:class:`~servodae.AssumptionError`);
 6. **mass matrix** ``M1(p)`` positive definite along the motion, not only at
-   the initial guess (:class:`~servodae.ParameterError`).
+   the initial guess: the same check, but the remedy is in the parameters
+   (:class:`~servodae.ParameterError`).
 
 References
 ----------
@@ -42,22 +46,16 @@ overhead crane).
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass
-
 import numpy as np
 import sympy as sp
 
 from ..errors import AssumptionError, ConvergenceError, InfeasibleTrajectoryError, ModelError, ParameterError
-from ..symbolic import matrix_function as _matrix_function
-from ..symbolic import pretty as _pretty
-from ..symbolic import derivative
 from ..problems import GAMMA_ORDER, Condition, CraneProblem
-from ..reductions.extension import crane_blocks
 from ..reference import FlatReference
-from .assumption1 import _solved_prefix
+from ..symbolic import matrix_function as _matrix_function
+from .assumption1 import COND_LIMIT, Assumption1Report, _solved_prefix, check_assumption1, det_factors
 
-__all__ = ["check_feasibility", "DetFactor", "det_factors"]
+__all__ = ["check_feasibility"]
 
 #: Default number of check times on [t0, tf] (the breakpoints of gamma are added).
 N_TIMES = 2001
@@ -67,95 +65,7 @@ N_TIMES = 2001
 _VANISHING = 0.05
 
 
-# --- symbolic preparation -----------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class DetFactor:
-    """An irreducible factor of ``det H_bar(t, p)`` (8).
-
-    Attributes
-    ----------
-    expr : sympy expression
-        In the crane coordinates ``p``, the reference jets and the
-        parameters, e.g. ``g + z_d_ddot`` or ``l``.
-    text : str
-        ``expr`` as written in messages (``g + z''_d``).
-    reference_only : bool
-        True if ``expr`` does not depend on ``p``: then its sign along the
-        maneuver is known before solving.
-    component : int or None
-        Index of the load coordinate whose component of the force on the
-        load, ``M2 gamma'' - f2`` (25b), is a constant multiple of ``expr``.
-    force_text : str
-        That component, e.g. ``m*(g + z''_d)`` (empty if ``component`` is None).
-    """
-
-    expr: sp.Expr
-    text: str
-    reference_only: bool
-    component: int | None = None
-    force_text: str = ""
-
-
-def _load_force(crane: CraneProblem) -> sp.Matrix:
-    """``M2 gamma'' - f2(gamma, gamma')``: the force the constraints (the cable)
-    exert on the load, by the load equation (25b); reference only."""
-    gam = crane.gamma_jet
-    sub = dict(zip(crane.x, gam[0]))
-    sub.update(zip([derivative(s) for s in crane.x], gam[1]))
-    return (crane.M2 * gam[2] - crane.f2.xreplace(sub)).applyfunc(sp.expand)
-
-
-_CACHE: dict[str, object] = {}
-
-
-def _key(what: str, *exprs) -> str:
-    return hashlib.sha256("\n".join([what] + [sp.srepr(e) for e in exprs]).encode()).hexdigest()
-
-
-def det_factors(crane: CraneProblem) -> list[DetFactor]:
-    """The irreducible factors of ``det H_bar(t, p)`` (8) that can vanish.
-
-    Assumption 1 needs ``H_bar`` nonsingular, i.e. every factor nonzero
-    along the maneuver.  Constants are left out.  Only for ``a = n - a``
-    (square ``H_bar``); otherwise an empty list.  Memoized per model
-    structure.
-
-    Examples
-    --------
-    >>> import servodae
-    >>> [(f.text, f.reference_only) for f in det_factors(servodae.models.planar())]
-    [('l', False), ("g + z''_d", True)]
-    """
-    H = crane_blocks(crane)["H_bar"]
-    if H.rows != H.cols:
-        return []
-    F = _load_force(crane)
-    key = _key("det_factors", H, F, sp.Matrix(crane.p), sp.Matrix(crane.gamma_symbols))
-    hit = _CACHE.get(key)
-    if hit is not None:
-        return hit
-    jets, params, p = set(crane.gamma_symbols), set(crane.params), set(crane.p)
-    _, factors = sp.factor_list(sp.expand(H.det(method="berkowitz")))
-    out = []
-    for fac, _mult in factors:
-        free = fac.free_symbols
-        if not (free & (jets | p)):
-            continue  # a constant (parameters only)
-        if sp.simplify(fac - 1) == 0 or sp.simplify(fac + 1) == 0:
-            continue  # e.g. sin(phi)**2 + cos(phi)**2
-        reference_only = not (free & p)
-        comp = None
-        if reference_only:
-            for i, Fi in enumerate(F):
-                if Fi != 0 and not (sp.cancel(Fi / fac).free_symbols - params):
-                    comp = i
-                    break
-        force = "" if comp is None else _pretty(sp.factor(F[comp]), crane)
-        out.append(DetFactor(fac, _pretty(fac, crane), reference_only, comp, force))
-    _CACHE[key] = out
-    return out
+# --- evaluation ---------------------------------------------------------------------
 
 
 def _evaluate(crane: CraneProblem, expr, vals: dict, jets: np.ndarray):
@@ -301,48 +211,26 @@ def _check_conditions(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals
             raise InfeasibleTrajectoryError(f"{c.quantity} is not positive at {_at(t[k])}: {c.quantity} = {v[k]:.3g} <= 0; {c.remedy}")
 
 
-def _check_assumption1(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals: dict, cond_limit: float) -> None:
-    """Light check of Assumption 1 along the flat solution: full rank of ``G2``
-    and ``H_bar`` (8), condition number of ``P_bar`` (9)."""
-    blocks = crane_blocks(crane)
-    for name, eq in (("G2", "(2a)"), ("H_bar", "(8)")):
-        S = np.linalg.svd(_evaluate(crane, blocks[name], vals, jets), compute_uv=False)
-        ratio = S[:, -1] / np.maximum(S[:, 0], np.finfo(float).tiny)
-        bad = np.flatnonzero(~(ratio > 1e-12))
-        if bad.size:
-            k = int(bad[0])
-            raise AssumptionError(
-                f"Assumption 1 fails at {_at(t[k])}: {name} {eq} loses rank (smallest/largest singular value "
-                f"{ratio[k]:.3g}); the flat solution (13) is singular there -- change the reference trajectory"
-            )
-    S = np.linalg.svd(_evaluate(crane, blocks["P_bar"], vals, jets), compute_uv=False)
-    cond = S[:, 0] / np.maximum(S[:, -1], np.finfo(float).tiny)
-    bad = np.flatnonzero(~(cond < cond_limit))
-    if bad.size:
-        k = int(bad[0])
-        raise AssumptionError(
-            f"Assumption 1 fails at {_at(t[k])}: P_bar (9) is nearly singular (condition number {cond[k]:.3g} "
-            f"> {cond_limit:g}); the controls are ill-determined there -- change the reference trajectory"
-        )
-
-
-def _check_mass_matrix(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals: dict) -> None:
-    """``M1(p)`` positive definite along the motion, not only at the initial guess."""
-    M1 = _evaluate(crane, crane.M1, vals, jets)
-    ev = np.linalg.eigvalsh(0.5 * (M1 + np.swapaxes(M1, -1, -2)))[:, 0]
-    bad = np.flatnonzero(~(ev > 0))
-    if bad.size:
-        k = int(bad[0])
+def _raise_assumption1(crane: CraneProblem, rep: Assumption1Report, vals: dict) -> None:
+    """The first failure of Assumption 1 along the flat solution: of ``G2``,
+    ``P2``, ``H_bar`` or ``P_bar`` (:class:`~servodae.AssumptionError`), else
+    of ``M1``, whose remedy is in the parameters (:class:`~servodae.ParameterError`)."""
+    first = next((f for f in rep.failures if f.check != "M1"), None)
+    if first is not None:
+        raise AssumptionError(f"Assumption 1 fails {first.message}")
+    if rep.failures:  # M1 alone
+        f = rep.failures[0]
+        k = int(np.searchsorted(rep.times, f.time))
         used = sorted(crane.M1.free_symbols & set(crane.params), key=lambda s: s.name)
         values = ", ".join(f"{s.name} = {crane.params[s]:g}" for s in used)
         at = ", ".join(f"{s.name} = {vals[s.name][k]:.4g}" for s in crane.p if s in crane.M1.free_symbols)
         raise ParameterError(
-            f"mass matrix M1 is not positive definite at {_at(t[k])}{f' ({at})' if at else ''}, eigenvalue {ev[k]:.3g}; "
-            f"masses and inertias must be positive ({values})"
+            f"mass matrix M1 is not positive definite at {_at(f.time)}{f' ({at})' if at else ''}, "
+            f"eigenvalue {rep.eig_M1[k]:.3g}; masses and inertias must be positive ({values})"
         )
 
 
-def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = 1e10, reference_only: bool = False) -> None:
+def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = COND_LIMIT, reference_only: bool = False) -> None:
     """Check that the crane can follow its reference, before solving.
 
     Parameters
@@ -353,7 +241,10 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = 1e
         Where to check; default 2001 uniform times on ``[t0, tf]`` plus the
         breakpoints of the reference.
     cond_limit : float, optional
-        Largest acceptable condition number of ``P_bar`` (9).
+        Largest acceptable condition number of ``H_bar`` (8) and ``P_bar``
+        (9), and the inverse rank tolerance of ``G2``, ``P2``, ``H_bar``
+        (``cond_max`` of :func:`~servodae.check_assumption1`); default
+        :data:`~servodae.analysis.assumption1.COND_LIMIT`.
     reference_only : bool, optional
         Only the checks that need no solve (parameters, smoothness,
         reference-only factors of ``det H_bar``): milliseconds, cheap enough
@@ -374,7 +265,8 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = 1e
         A condition of the model fails (slack cable, rope length), naming the
         time and the value.
     AssumptionError
-        Assumption 1 fails (``G2`` or ``H_bar`` singular, ``P_bar`` ill-conditioned).
+        Assumption 1 fails (``G2``, ``P2`` or ``H_bar`` rank deficient,
+        ``P_bar`` ill-conditioned or singular between two check times).
     ConvergenceError
         The flat solution (13) cannot be computed for another reason.
 
@@ -402,5 +294,4 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = 1e
         return  # no algebraic flat solution (Remark 6): the remaining checks need p(t)
     vals = _flat_along(crane, t, jets)
     _check_conditions(crane, t, jets, vals)
-    _check_assumption1(crane, t, jets, vals, cond_limit)
-    _check_mass_matrix(crane, t, jets, vals)
+    _raise_assumption1(crane, check_assumption1(crane, t, cond_max=cond_limit, path=vals), vals)

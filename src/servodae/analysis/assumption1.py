@@ -45,13 +45,15 @@ __all__ = ["COND_LIMIT", "DetFactor", "det_factors", "Failure", "Assumption1Repo
 
 #: Condition number above which ``H_bar`` (8) or ``P_bar`` (9) counts as
 #: singular; ``1 / COND_LIMIT`` (relative to the largest singular value) is
-#: the rank tolerance of ``G2``, ``P2`` and ``H_bar``.  ``P_bar`` determines
-#: the controls from the hidden constraints (12b): a condition number kappa
-#: costs about ``log10(kappa)`` of the 16 digits of double precision, so
-#: 1e10 still leaves about six significant digits in the controls, more than
-#: the reports print; beyond it a sample is within round-off of a singular
-#: point.  (A singular ``P_bar`` between two samples is found by the sign
-#: changes of the factors of its determinant, not by this limit.)
+#: the rank tolerance of ``G2``, ``P2`` and ``H_bar``.  Why 1e10: ``P_bar``
+#: determines the controls from the hidden constraints (12b), and a
+#: condition number kappa costs about ``log10(kappa)`` of the 16 digits of
+#: double precision, so at 1e10 the controls keep about six significant
+#: digits, still more than the reports print (3-4); a sample beyond it is
+#: within a relative distance 1e-10 of a singular matrix.  The catalogue's
+#: maneuvers stay below 1e4.  (A singular ``P_bar`` between two samples is
+#: found by the sign changes of the factors of its determinant, not by this
+#: limit.)
 COND_LIMIT = 1e10
 
 
@@ -344,10 +346,9 @@ def _flat_path(crane: CraneProblem, times: np.ndarray, notes: list) -> tuple[np.
         except (ServoDAEError, ArithmeticError):
             n = _solved_prefix(flat, times)
             part = flat(times[:n]) if n else {}
-            vals = {k: np.concatenate([part.get(k, []), np.full(times.size - n, np.nan)]) for k in names}
-    k = len(crane.p)
-    Y = np.column_stack([vals[n] for n in names])
-    return Y[:, :k], Y[:, k:]
+            vals = {name: np.concatenate([part.get(name, []), np.full(times.size - n, np.nan)]) for name in names}
+    Y = np.column_stack([vals[name] for name in names])
+    return Y[:, : len(crane.p)], Y[:, len(crane.p) :]
 
 
 # --- the check --------------------------------------------------------------------------

@@ -27,6 +27,17 @@ def analyze(crane: CraneProblem) -> str:
 
     This is what ``servodae analyze`` prints.
 
+    Parameters
+    ----------
+    crane : CraneProblem
+        Assumption 1 is checked along its reference, when it has one and
+        ``a = n - a`` (else ``p(t)`` needs a solve, Remark 6).
+
+    Returns
+    -------
+    str
+        One line per item, no trailing newline.
+
     Examples
     --------
     >>> import servodae

@@ -1,6 +1,28 @@
-"""Analysis of a problem and its reductions: index, realization, Assumption 1, feasibility."""
+"""Analysis of servo-constraint problems (seed Sects. 2 and 3.2): what can be
+said about a model and its reference before, and without, solving it."""
 
+# differentiation index from the derivative array
+from .index import differentiation_index
+
+# realization type (Sect. 2)
+from .realization import Realization, realization
+
+# Assumption 1 along the trajectory (Sect. 3.2.1)
+from .assumption1 import Assumption1Report, check_assumption1, det_factors
+
+# before solving
 from .feasibility import check_feasibility
-from .index import Assumption1Report, Realization, analyze, check_assumption1, differentiation_index, realization
 
-__all__ = ["check_feasibility", "Assumption1Report", "Realization", "analyze", "check_assumption1", "differentiation_index", "realization"]
+# the text report of ``servodae analyze``
+from .summary import analyze
+
+__all__ = [
+    "differentiation_index",
+    "Realization",
+    "realization",
+    "Assumption1Report",
+    "check_assumption1",
+    "det_factors",
+    "check_feasibility",
+    "analyze",
+]

@@ -3,35 +3,13 @@ error norms, atomic CSV export."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .io import write_csv
+
 __all__ = ["Solution", "write_csv"]
-
-
-def write_csv(path, columns: dict[str, np.ndarray]) -> Path:
-    """Write columns to ``path`` atomically (whole file or nothing)."""
-    path = Path(path)
-    names = list(columns)
-    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(",".join(names) + "\n")
-            np.savetxt(fh, data, delimiter=",", fmt="%.12g")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 class Solution:
@@ -129,6 +107,8 @@ class Solution:
         return out
 
     def to_csv(self, path, columns=None) -> Path:
+        """Write ``columns`` (default :meth:`columns`) as CSV: to a file
+        atomically, or to an open text stream (:func:`servodae.io.write_csv`)."""
         cols = columns or self.columns()
         return write_csv(path, {n: self[n] for n in cols})
 

@@ -315,7 +315,7 @@ class Verification:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        from .report.plotting import atomic_path
+        from .io import atomic_path
 
         path = Path(path)
         fig = Figure(figsize=(7.0, 4.0), layout="constrained")

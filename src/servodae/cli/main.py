@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import inspect
-import io
 import os
 import re
 import sys
@@ -256,16 +255,6 @@ def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None 
         raise UserError(f"{option} {path}: directory {parent} is not writable")
 
 
-def _csv_text(columns: dict) -> str:
-    import numpy as np
-
-    names = list(columns)
-    buf = io.StringIO()
-    buf.write(",".join(names) + "\n")
-    np.savetxt(buf, np.column_stack([np.asarray(columns[n], dtype=float) for n in names]), delimiter=",", fmt="%.12g")
-    return buf.getvalue()
-
-
 def _fmt_err(crane, name: str, v: float) -> str:
     from ..report.plotting import unit
 
@@ -284,8 +273,8 @@ def cmd_reproduce(args) -> int:
 
 def cmd_solve(args) -> int:
     import servodae
+    from ..io import atomic_path
     from ..solving import METHOD_SPECS
-    from ..report.plotting import atomic_path
 
     if args.method not in METHOD_SPECS:
         raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
@@ -318,7 +307,8 @@ def cmd_solve(args) -> int:
     with contextlib.ExitStack() as stack:
         if args.out and not to_stdout:
             tmp = stack.enter_context(atomic_path(args.out))
-            sol.to_csv(tmp)
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                sol.to_csv(fh)
         if args.plot:
             from ..report.plotting import plot_comparison
 
@@ -338,7 +328,7 @@ def cmd_solve(args) -> int:
                 ref_label="REF (flat solution)",
             )
     if to_stdout:
-        sys.stdout.write(_csv_text({n: sol[n] for n in sol.columns()}))
+        sol.to_csv(sys.stdout)
     if args.out and not to_stdout:
         lines.append(f"wrote {args.out}: {sol.t.size} rows, columns {', '.join(sol.columns())}")
     if args.plot:

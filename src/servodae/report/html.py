@@ -18,27 +18,27 @@ What is regenerated (seed Sects. 6.4 and 7.4):
 
 Everything goes into one directory: ``index.html``, ``fig/*.png``,
 ``anim/*.gif``, ``csv/*.csv`` (every curve of every figure).  The directory
-is built next to the target and swapped in at the end, so a failed or
-interrupted run leaves the previous report untouched.
+is built next to the target and swapped in at the end
+(:func:`servodae.io.atomic_directory`), so a failed or interrupted run
+leaves the previous report untouched.
 """
 
 from __future__ import annotations
 
 import contextlib
-import csv
 import html
-import io
 import os
 import platform
 import shutil
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
+from ..io import atomic_directory, write_csv, write_text
 
 __all__ = ["reproduce", "fit_order", "Progress", "STUDIES", "relative_errors"]
 
@@ -79,6 +79,8 @@ STUDIES = (
 COMPARISON_METHODS = ("be-redundant", "be-minimal")
 QUICK = Study("planar", "Planar overhead crane", "Sect. 6.4", (0.1,), (3,), 5, (0.1, 0.05, 0.025), 151)
 QUICK_METHODS = ("be-redundant", "bdf2")
+#: Floats in the report's tables (HTML and CSV).
+TABLE_FMT = "%.6g"
 
 
 # -- small helpers ---------------------------------------------------------------------
@@ -175,44 +177,18 @@ def relative_errors(sol, crane) -> dict[str, float]:
     return out
 
 
-def write_text(path, text: str) -> Path:
-    """Write ``text`` atomically."""
-    from .plotting import atomic_path
-
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return Path(path)
-
-
-def write_table_csv(path, rows: Sequence[dict]) -> Path:
-    """Rows of mixed strings and numbers as CSV, atomically."""
+def _table_columns(rows: Sequence[dict]) -> dict[str, list]:
+    """Rows of a table (dicts) as columns, in order of first appearance;
+    missing cells are empty."""
     keys: list[str] = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(keys)
-    for r in rows:
-        w.writerow([_cell(r.get(k, "")) for k in keys])
-    return write_text(path, buf.getvalue())
-
-
-def write_columns_csv(path, columns: dict) -> Path:
-    """Numeric columns via :func:`servodae.solution.write_csv` (atomic), with
-    the usual file permissions."""
-    from ..solution import write_csv
-
-    p = write_csv(path, columns)
-    with contextlib.suppress(OSError):
-        from .plotting import _umask
-
-        os.chmod(p, 0o666 & ~_umask())
-    return p
+    return {k: [r.get(k, "") for r in rows] for k in keys}
 
 
 def _cell(v):
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return TABLE_FMT % v
     return v
 
 
@@ -315,7 +291,7 @@ class _Builder:
         self.fine[st.name] = fine
         cols = {"t": fine["t"]}
         cols.update({k: v for k, v in fine.items() if k != "t"})
-        write_columns_csv(self.root / "csv" / f"{st.name}_ref.csv", cols)
+        write_csv(self.root / "csv" / f"{st.name}_ref.csv", cols)
         sec.intro = (
             f"{crane.description}. Reference (REF): the flat solution of the index-1 form (13a)-(13d) on "
             f"{st.fine_points} points in [{ref.t0:g}, {ref.tf:g}] s "
@@ -330,7 +306,7 @@ class _Builder:
         sol = servodae.solve(crane, method, dt=dt)
         seconds = time.perf_counter() - t0
         name = f"{st.name}_{method}_dt{dt:g}"
-        write_columns_csv(self.root / "csv" / f"{name}.csv", {n: sol[n] for n in sol.columns()})
+        write_csv(self.root / "csv" / f"{name}.csv", {n: sol[n] for n in sol.columns()})
         self.num[(st.name, method, dt)] = (sol, seconds)
 
     def compare_figures(self, st: Study, sec: Section, methods: Sequence[str]) -> None:
@@ -459,7 +435,7 @@ class _Builder:
         names = list(getattr(ver, "outputs", ())) or [s.name for s in self.cranes[st.name].x]
         for j, n in enumerate(names[: dev.shape[1]]):
             cols[f"deviation_{n}"] = dev[:, j]
-        write_columns_csv(self.root / "csv" / f"{name}.csv", cols)
+        write_csv(self.root / "csv" / f"{name}.csv", cols)
         sec.figures.append(
             Figure(
                 f"fig/{name}.png",
@@ -521,7 +497,7 @@ class _Builder:
         for r in rows[1:]:
             names += [k for k in r if k not in names and k != "failure"]
         cols = {k: np.array([r.get(k, np.nan) for r in rows], dtype=float) for k in names}
-        write_columns_csv(self.root / "csv" / f"convergence_{st.name}_{method}.csv", cols)
+        write_csv(self.root / "csv" / f"convergence_{st.name}_{method}.csv", cols)
 
     def convergence_figure(self, st: Study, sec: Section) -> None:
         from . import plotting as P
@@ -533,7 +509,7 @@ class _Builder:
         for m, r in res.items():
             for rr in r["rows"]:
                 summary.append(dict(method=m, **{k: v for k, v in rr.items() if not k.startswith("abs_")}))
-        write_table_csv(self.root / "csv" / f"{name}.csv", summary)
+        write_csv(self.root / "csv" / f"{name}.csv", _table_columns(summary), fmt=TABLE_FMT)
         # caption from the data
         conv_u = [m for m, r in res.items() if r["orders"]["controls"] is not None and r["orders"]["controls"] > 0.5]
         stall = [m for m, r in res.items() if m not in conv_u]
@@ -611,7 +587,7 @@ class _Builder:
         dts = st.figure_dts
         rows = compare(crane, list(dts))
         name = f"projection_{st.name}"
-        write_table_csv(self.root / "csv" / f"{name}.csv", rows)
+        write_csv(self.root / "csv" / f"{name}.csv", _table_columns(rows), fmt=TABLE_FMT)
         keys: list[str] = []
         for r in rows:
             keys += [k for k in r if k not in keys]
@@ -729,11 +705,8 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         raise FileExistsError(
             f"{out} exists and is not a servodae report (no {MARKER} file); choose a new or empty directory for --out"
         )
-    out.parent.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
-        os.chmod(tmp, 0o777 & ~_umask())
+    with atomic_directory(out) as tmp:
         builder = _Builder(tmp, quick, None)
         tasks = builder.tasks()
         bar = Progress(len(tasks) + 1, stream=stream, enabled=progress)
@@ -748,21 +721,4 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         cold = f"compiled kernels cached in {cache_dir()}."
         builder.write_html(time.perf_counter() - t_start, cold)
         bar.finish(f"done in {time.perf_counter() - t_start:.1f} s: {out / 'index.html'}")
-        old = None
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
-            os.rmdir(old)
-            os.replace(out, old)
-        os.replace(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out / "index.html", time.perf_counter() - t_start
-
-
-def _umask() -> int:
-    from .plotting import _umask as u
-
-    return u()

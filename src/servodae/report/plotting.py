@@ -9,7 +9,7 @@
 * :func:`animate` -- the same drawing as a GIF (Pillow) or MP4 (ffmpeg);
 * :func:`plot_convergence` -- error versus step size on log-log axes.
 
-Every file is written atomically (temporary file, then ``os.replace``), so an
+Every file is written atomically (:func:`servodae.io.atomic_path`), so an
 interrupted run leaves either the old file or the new one.  Matplotlib runs
 on the non-interactive Agg backend; nothing here opens a window.
 
@@ -21,16 +21,14 @@ path only.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..io import atomic_path
+
 __all__ = [
-    "atomic_path",
     "unit",
     "axis_label",
     "comparison_panels",
@@ -54,33 +52,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-@contextlib.contextmanager
-def atomic_path(path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; move it onto ``path`` on success.
-
-    On any exception the temporary file is removed and ``path`` is left as it
-    was, so output files are written whole or not at all.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; output files get the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    old = os.umask(0)
-    os.umask(old)
-    return old
 
 
 def _save(fig, path, dpi: int = 110) -> Path:

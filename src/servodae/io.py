@@ -1,0 +1,200 @@
+"""Output files, written whole or not at all: servodae's one atomic writer
+and its one CSV writer.
+
+* :func:`atomic_path` -- a temporary path next to the target, renamed onto
+  it when the block succeeds and removed when it fails;
+* :func:`atomic_directory` -- the same for a directory (the report);
+* :func:`write_text` -- a text file, atomically;
+* :func:`write_csv` -- named columns as CSV, to a file (atomically) or to an
+  open stream.
+
+Temporaries are hidden and carry servodae's mark,
+``.<stem>.servodae-<random>.tmp<suffix>``, in the target's own directory (so
+the final ``os.replace`` is a rename on one file system).  The target's
+suffix comes last because some writers choose the format by it (Pillow's
+GIF, ffmpeg).  Finished files get the mode of a normally created file
+(``0o666`` less the umask), not the ``0o600`` of :func:`tempfile.mkstemp`.
+
+Examples
+--------
+>>> import io, numpy as np
+>>> buf = io.StringIO()
+>>> _ = write_csv(buf, {"t": np.array([0.0, 0.5]), "F_t": [1.25, -3.0], "note": ["rest", "a, b"]})
+>>> print(buf.getvalue(), end="")
+t,F_t,note
+0,1.25,rest
+0.5,-3,"a, b"
+"""
+
+from __future__ import annotations
+
+import contextlib
+import numbers
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["atomic_path", "atomic_directory", "write_text", "write_csv", "TEMP_MARK"]
+
+#: Part of the name of every temporary file or directory servodae writes.
+TEMP_MARK = ".servodae-"
+
+
+def _umask() -> int:
+    old = os.umask(0)
+    os.umask(old)
+    return old
+
+
+@contextlib.contextmanager
+def atomic_path(path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; move it onto ``path`` on success.
+
+    The block writes the temporary file (it exists, empty, when the block
+    starts).  When the block returns, the file gets the usual mode and
+    replaces ``path`` in one rename; on any exception (``KeyboardInterrupt``
+    included) it is removed and ``path`` is left as it was.  Missing parent
+    directories are created.
+
+    Parameters
+    ----------
+    path : path-like
+        The target file.
+
+    Yields
+    ------
+    Path
+        ``<dir>/.<stem>.servodae-<random>.tmp<suffix>``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}{TEMP_MARK}", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_directory(path) -> Iterator[Path]:
+    """Yield an empty temporary directory next to ``path``; it becomes
+    ``path`` on success and is removed on failure.
+
+    An existing ``path`` is moved aside first and deleted after the swap, so
+    at every moment ``path`` is either the old directory or the new one
+    (apart from the instant between the two renames).  Whether an existing
+    directory may be replaced at all is for the caller to decide beforehand.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}{TEMP_MARK}", suffix=".tmp"))
+    try:
+        os.chmod(tmp, 0o777 & ~_umask())
+        yield tmp
+        old = None
+        if path.exists():
+            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}{TEMP_MARK}", suffix=".old"))
+            os.rmdir(old)
+            os.replace(path, old)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_text(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
+# -- CSV ----------------------------------------------------------------------------------
+def write_csv(target, columns: Mapping[str, Any], *, fmt: str = "%.12g"):
+    """Named columns as CSV: a header line of the names, then one line per row.
+
+    Parameters
+    ----------
+    target : path-like or text stream
+        A file name (written atomically, see :func:`atomic_path`) or an open
+        text stream such as ``sys.stdout`` (written as is).
+    columns : mapping of str -> sequence, all of one length
+        Column name -> values.  Floats are written with ``fmt``, integers
+        exactly, anything else (text, missing cells ``""``) as ``str``;
+        cells with a comma, a quote or a line break are quoted as the
+        :mod:`csv` module reads them.
+    fmt : str
+        ``%``-format of the floats; the default ``%.12g`` keeps 12
+        significant digits (NumPy's ``savetxt`` style: ``nan``, ``inf``).
+
+    Returns
+    -------
+    Path or the stream
+    """
+    names = [str(n) for n in columns]
+    cols = [_column(n, columns[n], fmt) for n in columns]
+    lengths = {len(v) for _, v in cols}
+    if len(lengths) > 1:
+        sizes = ", ".join(f"{n} {len(v)}" for n, (_, v) in zip(names, cols))
+        raise ValueError(f"CSV columns must have one length, got {sizes}")
+    row = ",".join(f for f, _ in cols) + "\n"
+    if hasattr(target, "write"):
+        _write_rows(target, names, row, cols)
+        return target
+    path = Path(target)
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            _write_rows(fh, names, row, cols)
+    return path
+
+
+def _write_rows(fh, names: Sequence[str], row: str, cols) -> None:
+    fh.write(",".join(_quote(n) for n in names) + "\n")
+    if cols:
+        fh.writelines(row % r for r in zip(*(v for _, v in cols)))
+
+
+def _column(name, values, fmt: str) -> tuple[str, list]:
+    """(``%``-format of the cells, list of cell values) of one column:
+    one format for a column of floats or of integers, text otherwise."""
+    arr = values if isinstance(values, np.ndarray) else None
+    if arr is not None and arr.ndim != 1:
+        raise ValueError(f"CSV column {name!r} must be one-dimensional, got an array of shape {arr.shape}")
+    if arr is not None and arr.dtype.kind == "f":
+        return fmt, arr.tolist()
+    if arr is not None and arr.dtype.kind in "iu":
+        return "%d", arr.tolist()
+    cells = list(values.tolist() if arr is not None else values)
+    if all(_is_float(v) for v in cells):
+        return fmt, [float(v) for v in cells]
+    if all(_is_int(v) for v in cells):
+        return "%d", [int(v) for v in cells]
+    return "%s", [_quote(fmt % v if _is_float(v) else str(v)) for v in cells]
+
+
+def _is_float(v) -> bool:
+    return isinstance(v, (float, np.floating))
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
+def _quote(text: str) -> str:
+    """The cell as :func:`csv.writer` writes it (minimal quoting)."""
+    if any(c in text for c in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text

@@ -1,0 +1,154 @@
+"""servodae.io: files written whole or not at all, and the one CSV format."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from servodae.io import TEMP_MARK, atomic_directory, atomic_path, write_csv, write_text
+
+
+def _mode(path) -> int:
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+@pytest.fixture
+def umask_022():
+    old = os.umask(0o022)
+    yield 0o022
+    os.umask(old)
+
+
+# -- atomic_path ------------------------------------------------------------------------
+def test_success_replaces_the_file_with_the_usual_mode(tmp_path, umask_022):
+    target = tmp_path / "out.csv"
+    target.write_text("old\n")
+    with atomic_path(target) as tmp:
+        assert tmp.parent == tmp_path and tmp.exists()
+        assert tmp.name.startswith(".out" + TEMP_MARK) and tmp.name.endswith(".tmp.csv")
+        tmp.write_text("new\n")
+        assert target.read_text() == "old\n"  # nothing changes before the block ends
+    assert target.read_text() == "new\n"
+    assert _mode(target) == 0o644  # 0o666 less the umask, not mkstemp's 0o600
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+
+
+def test_mode_follows_the_umask(tmp_path):
+    old = os.umask(0o077)
+    try:
+        write_text(tmp_path / "private.txt", "x")
+    finally:
+        os.umask(old)
+    assert _mode(tmp_path / "private.txt") == 0o600
+
+
+@pytest.mark.parametrize("error", [ValueError("half written"), KeyboardInterrupt()])
+def test_failure_keeps_the_old_file_and_leaves_no_temporary(tmp_path, error):
+    target = tmp_path / "figure.png"
+    target.write_bytes(b"old picture")
+    with pytest.raises(type(error)):
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(b"half a pic")
+            raise error
+    assert target.read_bytes() == b"old picture"
+    assert [p.name for p in tmp_path.iterdir()] == ["figure.png"]
+
+
+def test_failure_without_an_old_file_leaves_nothing(tmp_path):
+    with pytest.raises(RuntimeError):
+        with atomic_path(tmp_path / "sub" / "new.txt") as tmp:
+            tmp.write_text("partial")
+            raise RuntimeError
+    assert list((tmp_path / "sub").iterdir()) == []  # the parent is created, the file is not
+
+
+def test_block_that_removes_its_temporary_is_an_error_not_a_leftover(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        with atomic_path(tmp_path / "gone.txt") as tmp:
+            tmp.unlink()
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- atomic_directory -------------------------------------------------------------------
+def test_directory_swapped_in_whole(tmp_path, umask_022):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "index.html").write_text("old")
+    with atomic_directory(out) as tmp:
+        assert tmp.name.startswith(".report" + TEMP_MARK)
+        (tmp / "index.html").write_text("new")
+        assert (out / "index.html").read_text() == "old"
+    assert (out / "index.html").read_text() == "new"
+    assert _mode(out) == 0o755
+    assert [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+def test_directory_failure_keeps_the_old_one(tmp_path):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "index.html").write_text("old")
+    with pytest.raises(ValueError):
+        with atomic_directory(out) as tmp:
+            (tmp / "index.html").write_text("new")
+            raise ValueError
+    assert (out / "index.html").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+# -- write_csv ----------------------------------------------------------------------------
+def _read(path_or_text):
+    text = path_or_text if isinstance(path_or_text, str) else path_or_text.read_text()
+    rows = list(csv.reader(io.StringIO(text)))
+    return rows[0], rows[1:]
+
+
+def test_csv_round_trip_of_floats(tmp_path):
+    rng = np.random.default_rng(3)
+    cols = {"t": np.linspace(0, 3, 31), "F_t": rng.normal(size=31) * 1e3, "tiny": rng.normal(size=31) * 1e-17}
+    cols["F_t"][4] = np.nan
+    cols["tiny"][0] = -np.inf
+    path = write_csv(tmp_path / "sol.csv", cols)
+    header, rows = _read(path)
+    assert header == ["t", "F_t", "tiny"]
+    data = np.array(rows, dtype=float)
+    for j, name in enumerate(header):
+        np.testing.assert_allclose(data[:, j], cols[name], rtol=1e-11, atol=0, equal_nan=True)
+    np.testing.assert_array_equal(np.loadtxt(path, delimiter=",", skiprows=1), data)
+
+
+def test_csv_format_is_numpy_savetxt_style():
+    cols = {"t": np.array([0.0, 0.1, 1e-20]), "n": np.array([3, -4, 10**13])}
+    buf = io.StringIO()
+    assert write_csv(buf, cols) is buf
+    ref = io.StringIO()
+    np.savetxt(ref, np.column_stack([cols["t"]]), fmt="%.12g")
+    assert buf.getvalue().splitlines()[1:] == [f"{a},{b}" for a, b in zip(ref.getvalue().split(), ["3", "-4", "10000000000000"])]
+
+
+def test_csv_round_trip_of_a_table_with_text(tmp_path):
+    cols = {
+        "method": ["be-redundant", "bdf2", 'say "hi"'],
+        "dt": [0.1, 0.05, 0.025],
+        "newton": [117, 207, np.nan],
+        "failure": ["", "Newton failed at t = 1.5 s, residual 1e-3\nsecond line", ""],
+    }
+    path = write_csv(tmp_path / "table.csv", cols, fmt="%.6g")
+    header, rows = _read(path)
+    assert header == list(cols)
+    assert [r[0] for r in rows] == cols["method"]
+    assert [r[3] for r in rows] == cols["failure"]
+    assert [r[1] for r in rows] == ["0.1", "0.05", "0.025"]
+    assert [r[2] for r in rows] == ["117", "207", "nan"]  # integers exact, floats by fmt
+
+
+def test_csv_columns_of_unequal_length_write_nothing(tmp_path):
+    with pytest.raises(ValueError, match="one length"):
+        write_csv(tmp_path / "bad.csv", {"t": [0.0, 1.0], "x": [1.0]})
+    with pytest.raises(ValueError, match="one-dimensional"):
+        write_csv(tmp_path / "bad.csv", {"t": np.zeros((2, 2))})
+    assert list(tmp_path.iterdir()) == []

@@ -132,7 +132,7 @@ def load_model(spec: str, start=None, end=None, duration=None):
         for opt, val, key in (("--from", start, "start"), ("--to", end, "end")):
             if val is not None:
                 if len(val) != dim:
-                    coords = "x, z" if dim == 2 else "x, y, z" if dim == 3 else f"{dim} numbers"
+                    coords = ", ".join(s.name for s in cat[spec]().x)  # the model's own load coordinates
                     raise UserError(f"{opt} needs {dim} load coordinates ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
                 kw[key] = tuple(val)
         if duration is not None:
@@ -255,10 +255,10 @@ def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None 
         raise UserError(f"{option} {path}: directory {parent} is not writable")
 
 
-def _fmt_err(crane, name: str, v: float) -> str:
-    from ..report.plotting import unit
+def _fmt_err(crane, name: str, v: float, table=None) -> str:
+    from ..report.presentation import unit
 
-    u = unit(crane, name)
+    u = unit(crane, name, table)
     return f"{name} {v:.3g}{' ' + u if u else ''}"
 
 
@@ -274,6 +274,7 @@ def cmd_reproduce(args) -> int:
 def cmd_solve(args) -> int:
     import servodae
     from ..io import atomic_path
+    from ..report.presentation import units
     from ..solving import METHOD_SPECS
 
     if args.method not in METHOD_SPECS:
@@ -298,7 +299,8 @@ def cmd_solve(args) -> int:
     if spec.integrator != "flat":
         try:
             err = sol.errors([s.name for s in crane.u + crane.p])
-            lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v) for k, v in err.items()))
+            table = units(crane)
+            lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v, table) for k, v in err.items()))
         except servodae.ModelError as e:
             lines.append(f"no flat reference to compare with: {_one_line(e)}")
     deviation = None

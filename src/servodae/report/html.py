@@ -16,6 +16,12 @@ What is regenerated (seed Sects. 6.4 and 7.4):
   (:mod:`servodae.reductions.projection`) and the analysis of Assumption 1
   (:mod:`servodae.analysis.index`).
 
+Every catalogue model (:data:`servodae.models.CATALOGUE`) whose
+presentation has a :class:`~servodae.report.presentation.Study` gets a
+section; the study holds the step sizes, the paper's figure numbers and the
+captions that say what to see, so nothing here depends on a particular
+crane.  ``--quick`` runs a reduced study of the first catalogue model.
+
 Everything goes into one directory: ``index.html``, ``fig/*.png``,
 ``anim/*.gif``, ``csv/*.csv`` (every curve of every figure).  The directory
 is built next to the target and swapped in at the end
@@ -26,6 +32,7 @@ leaves the previous report untouched.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import html
 import os
 import platform
@@ -39,8 +46,9 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..io import atomic_directory, write_csv, write_text
+from .presentation import Study, presentation_of
 
-__all__ = ["reproduce", "fit_order", "Progress", "STUDIES", "relative_errors"]
+__all__ = ["reproduce", "fit_order", "Progress", "studies", "relative_errors"]
 
 #: File that marks a directory as a servodae report (so that ``reproduce``
 #: never replaces a directory it did not write).
@@ -58,29 +66,47 @@ GROUPS = (
 LAYER = 1.0 / 6.0
 
 
-@dataclass(frozen=True)
-class Study:
-    """What the report computes for one catalogue crane."""
-
-    name: str
-    title: str
-    section: str
-    figure_dts: tuple[float, ...]
-    paper_figures: tuple[int, ...]
-    snapshot_figure: int
-    convergence_dts: tuple[float, ...]
-    fine_points: int
-
-
-STUDIES = (
-    Study("planar", "Planar overhead crane", "Sect. 6.4", (0.1, 0.01), (3, 4), 5, tuple(0.1 / 2**k for k in range(6)), 601),
-    Study("rotary", "Rotary crane", "Sect. 7.4", (1.0, 0.1), (7, 8), 9, tuple(1.0 / 2**k for k in range(6)), 801),
-)
 COMPARISON_METHODS = ("be-redundant", "be-minimal")
-QUICK = Study("planar", "Planar overhead crane", "Sect. 6.4", (0.1,), (3,), 5, (0.1, 0.05, 0.025), 151)
 QUICK_METHODS = ("be-redundant", "bdf2")
+#: The quick report: the first figure step size, the three largest
+#: convergence step sizes and a coarser reference.
+QUICK_FIGURES, QUICK_STEPS, QUICK_POINTS = 1, 3, 151
 #: Floats in the report's tables (HTML and CSV).
 TABLE_FMT = "%.6g"
+
+
+@dataclass(frozen=True)
+class _Entry:
+    """One section of the report: a catalogue model and its study."""
+
+    name: str  # catalogue name: model lookup and file names
+    crane: Any
+    study: Study
+
+
+def studies(quick: bool = False) -> list[_Entry]:
+    """Every catalogue model with a study, in catalogue order; ``quick``:
+    the first only, with the reduced study of ``servodae reproduce --quick``."""
+    from .. import models
+
+    out = []
+    for name in models.CATALOGUE:
+        crane = models.get(name)
+        pres = presentation_of(crane)
+        if pres is None or pres.study is None:
+            continue
+        st = pres.study
+        if quick:
+            st = dataclasses.replace(
+                st,
+                figure_dts=st.figure_dts[:QUICK_FIGURES],
+                paper_figures=st.paper_figures[:QUICK_FIGURES],
+                convergence_dts=st.convergence_dts[:QUICK_STEPS],
+                fine_points=QUICK_POINTS,
+            )
+            return [_Entry(name, crane, st)]
+        out.append(_Entry(name, crane, st))
+    return out
 
 
 # -- small helpers ---------------------------------------------------------------------
@@ -229,7 +255,6 @@ class _Builder:
         self.progress = progress
         self.sections: list[Section] = []
         self.notes: list[str] = []
-        self.cranes: dict[str, Any] = {}
         self.fine: dict[str, Any] = {}
         self.num: dict[tuple, Any] = {}
         self.conv: dict[str, dict] = {}
@@ -240,7 +265,7 @@ class _Builder:
     def tasks(self) -> list[tuple[str, Callable[[], None]]]:
         import servodae
 
-        studies = (QUICK,) if self.quick else STUDIES
+        entries = studies(self.quick)
         comp_methods = COMPARISON_METHODS[:1] if self.quick else COMPARISON_METHODS
         if self.quick:
             conv_methods = list(QUICK_METHODS)
@@ -253,11 +278,11 @@ class _Builder:
         analyze = None if self.quick else _analyze
         compare = None if self.quick else compare_projection
         out: list[tuple[str, Callable[[], None]]] = []
-        for st in studies:
-            sec = Section(f"{st.title} (seed {st.section})")
+        for st in entries:
+            sec = Section(f"{st.study.title} (seed {st.study.section})")
             self.sections.append(sec)
             out.append((f"{st.name}: symbolic forms and flat reference", lambda st=st, sec=sec: self.reference(st, sec)))
-            for dt in st.figure_dts:
+            for dt in st.study.figure_dts:
                 for m in comp_methods:
                     out.append((f"{st.name}: {m}, dt = {dt:g} s", lambda st=st, m=m, dt=dt: self.compare(st, m, dt)))
             out.append((f"{st.name}: comparison figures", lambda st=st, sec=sec, cm=comp_methods: self.compare_figures(st, sec, cm)))
@@ -268,25 +293,24 @@ class _Builder:
                 out.append((f"{st.name}: analysis", lambda st=st, sec=sec: self.analysis(st, sec, analyze)))
         conv = Section("Convergence study")
         self.sections.append(conv)
-        for st in studies:
+        for st in entries:
             for m in conv_methods:
                 out.append((f"convergence, {st.name}: {m}", lambda st=st, m=m: self.convergence(st, m)))
             out.append((f"convergence, {st.name}: figure and table", lambda st=st: self.convergence_figure(st, conv)))
         if compare is not None:
             proj = Section("Projection method against minimal extension")
             self.sections.append(proj)
-            for st in studies:
+            for st in entries:
                 out.append((f"projection comparison, {st.name}", lambda st=st: self.projection(st, proj, compare)))
         return out
 
     # -- tasks -------------------------------------------------------------------------
-    def reference(self, st: Study, sec: Section) -> None:
+    def reference(self, st: _Entry, sec: Section) -> None:
         import servodae
 
-        crane = servodae.models.get(st.name)
-        self.cranes[st.name] = crane
+        crane = st.crane
         ref = crane.reference
-        grid = np.linspace(ref.t0, ref.tf, st.fine_points)
+        grid = np.linspace(ref.t0, ref.tf, st.study.fine_points)
         fine = servodae.flat_solution(crane, grid).reference()  # with minimal coordinates
         self.fine[st.name] = fine
         cols = {"t": fine["t"]}
@@ -294,14 +318,14 @@ class _Builder:
         write_csv(self.root / "csv" / f"{st.name}_ref.csv", cols)
         sec.intro = (
             f"{crane.description}. Reference (REF): the flat solution of the index-1 form (13a)-(13d) on "
-            f"{st.fine_points} points in [{ref.t0:g}, {ref.tf:g}] s "
+            f"{st.study.fine_points} points in [{ref.t0:g}, {ref.tf:g}] s "
             f"(<a href='csv/{st.name}_ref.csv'>csv/{st.name}_ref.csv</a>)."
         )
 
-    def compare(self, st: Study, method: str, dt: float) -> None:
+    def compare(self, st: _Entry, method: str, dt: float) -> None:
         import servodae
 
-        crane = self.cranes[st.name]
+        crane = st.crane
         t0 = time.perf_counter()
         sol = servodae.solve(crane, method, dt=dt)
         seconds = time.perf_counter() - t0
@@ -309,12 +333,12 @@ class _Builder:
         write_csv(self.root / "csv" / f"{name}.csv", {n: sol[n] for n in sol.columns()})
         self.num[(st.name, method, dt)] = (sol, seconds)
 
-    def compare_figures(self, st: Study, sec: Section, methods: Sequence[str]) -> None:
+    def compare_figures(self, st: _Entry, sec: Section, methods: Sequence[str]) -> None:
         from . import plotting as P
 
-        crane = self.cranes[st.name]
+        crane = st.crane
         fine = self.fine[st.name]
-        for i, dt in enumerate(st.figure_dts):
+        for i, dt in enumerate(st.study.figure_dts):
             for m in methods:
                 sol, _ = self.num[(st.name, m, dt)]
                 name = f"{st.name}_{m}_dt{dt:g}"
@@ -323,7 +347,7 @@ class _Builder:
                     fine,
                     crane,
                     self.root / "fig" / f"{name}.png",
-                    title=f"{st.title}: {m}, dt = {dt:g} s (NUM) against the flat reference (REF)",
+                    title=f"{st.study.title}: {m}, dt = {dt:g} s (NUM) against the flat reference (REF)",
                     num_label=f"NUM ({m}, dt = {dt:g} s)",
                     ref_label="REF (flat solution)",
                 )
@@ -332,15 +356,15 @@ class _Builder:
                         f"fig/{name}.png",
                         self._comparison_caption(st, m, dt),
                         [f"csv/{name}.csv", f"csv/{st.name}_ref.csv"],
-                        paper=f"seed Fig. {st.paper_figures[i]}" if i < len(st.paper_figures) else "",
+                        paper=f"seed Fig. {st.study.paper_figures[i]}" if i < len(st.study.paper_figures) else "",
                     )
                 )
 
-    def _comparison_caption(self, st: Study, method: str, dt: float) -> str:
+    def _comparison_caption(self, st: _Entry, method: str, dt: float) -> str:
         from .plotting import comparison_panels, unit
         import servodae
 
-        crane = self.cranes[st.name]
+        crane = st.crane
         sol, _ = self.num[(st.name, method, dt)]
         err = sol.errors()
         panels = comparison_panels(crane, sol.columns())
@@ -361,7 +385,7 @@ class _Builder:
             )
         else:
             text += f"the coordinates deviate by up to {perr:.2g} and the controls by up to {cerr}"
-        others = [d for d in st.figure_dts if d != dt and (st.name, method, d) in self.num]
+        others = [d for d in st.study.figure_dts if d != dt and (st.name, method, d) in self.num]
         if others:
             d2 = others[0]
             e2 = self.num[(st.name, method, d2)][0].errors()
@@ -371,45 +395,24 @@ class _Builder:
                 text += f" ({r:.2g} times the error at dt = {d2:g} s; backward Euler is first order)"
         return text + "."
 
-    def snapshots(self, st: Study, sec: Section) -> None:
+    def snapshots(self, st: _Entry, sec: Section) -> None:
         from . import plotting as P
 
-        crane = self.cranes[st.name]
+        crane = st.crane
         fine = self.fine[st.name]
         name = f"{st.name}_snapshots"
-        P.plot_snapshots(fine, crane, self.root / "fig" / f"{name}.png", title=f"{st.title}: snapshots of the maneuver (flat solution)")
-        t = fine["t"]
-        if st.name == "planar":
-            lead = float(np.max(fine["s"] - fine["x"]))
-            lag = float(np.max(fine["x"] - fine["s"]))
-            cap = (
-                f"The crane at 7 instants from t = {t[0]:g} to {t[-1]:g} s (dark to yellow): the load (dot) moves on the "
-                f"prescribed straight line (dotted) from ({fine['x'][0]:.3g}, {fine['z'][0]:.3g}) to ({fine['x'][-1]:.3g}, "
-                f"{fine['z'][-1]:.3g}) m while the trolley (box on the rail) runs up to {lead:.2f} m ahead of it when "
-                f"accelerating and up to {lag:.2f} m behind it when braking, and the rope is hoisted from "
-                f"{fine['l'][0]:.3g} to {fine['l'][-1]:.3g} m."
-            )
-        elif st.name == "rotary":
-            tilt = max(float(np.max(np.abs(fine[k]))) for k in ("theta1", "theta2") if k in fine)
-            cap = (
-                f"The rotary crane at 7 instants from t = {t[0]:g} to {t[-1]:g} s (dark to yellow): the bridge turns "
-                f"from phi = {fine['phi'][0]:.3g} to {fine['phi'][-1]:.3g} rad about the mast, the trolley (square) moves "
-                f"between s = {fine['s'].min():.3g} and {fine['s'].max():.3g} m so that the load (dot) follows the straight "
-                f"line (dotted), and the rope stays almost vertical (rope angles at most {tilt:.3f} rad) because the "
-                f"maneuver is slow."
-            )
-        else:
-            cap = "The load at 7 instants of the maneuver."
-        sec.figures.append(Figure(f"fig/{name}.png", cap, [f"csv/{st.name}_ref.csv"], paper=f"seed Fig. {st.snapshot_figure}"))
+        P.plot_snapshots(fine, crane, self.root / "fig" / f"{name}.png", title=f"{st.study.title}: snapshots of the maneuver (flat solution)")
+        cap = st.study.snapshot_caption(fine, P.SNAPSHOTS)
+        sec.figures.append(Figure(f"fig/{name}.png", cap, [f"csv/{st.name}_ref.csv"], paper=f"seed Fig. {st.study.snapshot_figure}" if st.study.snapshot_figure else ""))
 
-    def animation(self, st: Study, sec: Section) -> None:
+    def animation(self, st: _Entry, sec: Section) -> None:
         from . import plotting as P
 
-        crane = self.cranes[st.name]
+        crane = st.crane
         fine = self.fine[st.name]
         name = f"{st.name}_maneuver.gif"
         frames = 8 if self.quick else 90
-        P.animate(fine, crane, self.root / "anim" / name, fps=15, max_frames=frames, title=f"{st.title} (flat solution)")
+        P.animate(fine, crane, self.root / "anim" / name, fps=15, max_frames=frames, title=f"{st.study.title} (flat solution)")
         dur = float(fine["t"][-1] - fine["t"][0])
         speed = dur / (min(max(dur * 15, 2), frames) / 15)
         pace = "in real time" if speed <= 1.05 else f"at {speed:.2g} times real time"
@@ -417,13 +420,13 @@ class _Builder:
             Figure(
                 f"anim/{name}",
                 f"Animation of the same maneuver {pace} (GIF, {frames if dur * 15 > frames else int(dur * 15)} frames): "
-                "watch the load swing relative to the trolley and come to rest at the target.",
+                + st.study.animation_caption,
                 [f"csv/{st.name}_ref.csv"],
             )
         )
 
-    def verification(self, st: Study, sec: Section, verify) -> None:
-        dt = st.figure_dts[-1]
+    def verification(self, st: _Entry, sec: Section, verify) -> None:
+        dt = st.study.figure_dts[-1]
         sol, _ = self.num[(st.name, "be-redundant", dt)]
         ver = verify(sol)
         name = f"{st.name}_verification"
@@ -432,7 +435,7 @@ class _Builder:
         dev = np.asarray(ver.deviation)
         if dev.ndim == 1:
             dev = dev[:, None]
-        names = list(getattr(ver, "outputs", ())) or [s.name for s in self.cranes[st.name].x]
+        names = list(getattr(ver, "outputs", ())) or [s.name for s in st.crane.x]
         for j, n in enumerate(names[: dev.shape[1]]):
             cols[f"deviation_{n}"] = dev[:, j]
         write_csv(self.root / "csv" / f"{name}.csv", cols)
@@ -446,22 +449,22 @@ class _Builder:
             )
         )
 
-    def analysis(self, st: Study, sec: Section, analyze) -> None:
-        text = analyze(self.cranes[st.name])
+    def analysis(self, st: _Entry, sec: Section, analyze) -> None:
+        text = analyze(st.crane)
         write_text(self.root / "csv" / f"{st.name}_analysis.txt", text)
         sec.html.append(
             f"<h3>Analysis (servodae analyze {st.name})</h3><pre>{_e(text)}</pre>"
             f"<p class='files'>Text: <a href='csv/{st.name}_analysis.txt'>csv/{st.name}_analysis.txt</a></p>"
         )
 
-    def convergence(self, st: Study, method: str) -> None:
+    def convergence(self, st: _Entry, method: str) -> None:
         import servodae
         from ..integrators.base import METHODS
 
-        crane = self.cranes[st.name]
+        crane = st.crane
         res = self.conv.setdefault(st.name, {})
         rows = []
-        for dt in st.convergence_dts:
+        for dt in st.study.convergence_dts:
             t0 = time.perf_counter()
             try:
                 sol = servodae.solve(crane, method, dt=dt)
@@ -499,12 +502,12 @@ class _Builder:
         cols = {k: np.array([r.get(k, np.nan) for r in rows], dtype=float) for k in names}
         write_csv(self.root / "csv" / f"convergence_{st.name}_{method}.csv", cols)
 
-    def convergence_figure(self, st: Study, sec: Section) -> None:
+    def convergence_figure(self, st: _Entry, sec: Section) -> None:
         from . import plotting as P
 
         res = self.conv[st.name]
         name = f"convergence_{st.name}"
-        P.plot_convergence(res, self.root / "fig" / f"{name}.png", groups=GROUPS, title=f"{st.title}: error against the flat reference versus step size")
+        P.plot_convergence(res, self.root / "fig" / f"{name}.png", groups=GROUPS, title=f"{st.study.title}: error against the flat reference versus step size")
         summary: list[dict] = []
         for m, r in res.items():
             for rr in r["rows"]:
@@ -540,13 +543,13 @@ class _Builder:
         if exact_pos:
             cap += f"; the positions of {', '.join(exact_pos)} are exact to round-off because the reduced forms fix them algebraically"
         cap += "."
-        if st.name == "rotary":
-            cap += " The three-phase reference is only C^4 at t = 5 and 15 s, which can cap the orders of the high-order methods."
+        if st.study.convergence_note:
+            cap += " " + st.study.convergence_note
         sec.figures.append(Figure(f"fig/{name}.png", cap, [f"csv/{name}.csv"] + [f"csv/convergence_{st.name}_{m}.csv" for m in res]))
         sec.html.append(self._convergence_table(st, res))
 
-    def _convergence_table(self, st: Study, res: dict) -> str:
-        dts = list(st.convergence_dts)
+    def _convergence_table(self, st: _Entry, res: dict) -> str:
+        dts = list(st.study.convergence_dts)
         head = (
             "<tr><th rowspan=2>method</th><th colspan=4>fitted order</th><th colspan=3>declared order (index 3)</th>"
             f"<th colspan={len(dts)}>relative error in the controls at dt [s] =</th><th rowspan=2>Newton iterations<br>(finest dt)</th>"
@@ -571,7 +574,7 @@ class _Builder:
                 row += f"<tr><td></td><td colspan={9 + len(dts)} class='fail'>failed: {_e(fails[0])}</td></tr>"
             body.append(row)
         return (
-            f"<h3>{_e(st.title)}: convergence table</h3>"
+            f"<h3>{_e(st.study.title)}: convergence table</h3>"
             "<p>Fitted orders are slopes of log(error) over the three finest step sizes in the asymptotic range (finer "
             "steps whose error no longer decreases -- round-off amplified like eps/dt^2 in the index-3 variables -- are "
             "left out; round-off: the error is at machine precision for every dt). The second column measures the controls only after the initial layer "
@@ -582,9 +585,9 @@ class _Builder:
             f"<table>{head}{''.join(body)}</table>"
         )
 
-    def projection(self, st: Study, sec: Section, compare) -> None:
-        crane = self.cranes[st.name]
-        dts = st.figure_dts
+    def projection(self, st: _Entry, sec: Section, compare) -> None:
+        crane = st.crane
+        dts = st.study.figure_dts
         rows = compare(crane, list(dts))
         name = f"projection_{st.name}"
         write_csv(self.root / "csv" / f"{name}.csv", _table_columns(rows), fmt=TABLE_FMT)
@@ -622,7 +625,7 @@ class _Builder:
                         + (f"; the other controls agree to within a factor {max(rest):.2g}." if rest else ".")
                     )
         sec.html.append(
-            f"<h3>{_e(st.title)}</h3><p>Backward Euler on the projected index-3 form (Blajer and Kolodziejczyk) "
+            f"<h3>{_e(st.study.title)}</h3><p>Backward Euler on the projected index-3 form (Blajer and Kolodziejczyk) "
             "and on the minimally extended form (21a)-(21e) in minimal coordinates, per step size: size of the "
             "system, Newton iterations, run time and errors against the flat reference "
             f"(<a href='csv/{name}.csv'>csv/{name}.csv</a>).{summary}</p><table>{head}{body}</table>"

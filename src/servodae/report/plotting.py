@@ -3,20 +3,18 @@
 * :func:`plot_comparison` -- numerical solution (NUM, markers) against the
   flat reference (REF, line) for every control and crane coordinate, as in
   Figs. 3, 4, 7 and 8 of the seed paper;
-* :func:`plot_snapshots` -- the crane at a few instants (Figs. 5 and 9): side
-  view of trolley, rope and load for the planar crane, 3D view of bridge,
-  trolley, rope and load for the rotary crane;
+* :func:`plot_snapshots` -- the crane at a few instants (Figs. 5 and 9);
 * :func:`animate` -- the same drawing as a GIF (Pillow) or MP4 (ffmpeg);
 * :func:`plot_convergence` -- error versus step size on log-log axes.
+
+What a crane looks like is the model's business: the drawings come from its
+``presentation`` (:mod:`servodae.report.presentation`; the catalogue models
+define theirs in :mod:`servodae.models`), and a model without one is drawn
+as its load path and load.  Units of axis labels come from there too.
 
 Every file is written atomically (:func:`servodae.io.atomic_path`), so an
 interrupted run leaves either the old file or the new one.  Matplotlib runs
 on the non-interactive Agg backend; nothing here opens a window.
-
-The crane drawings follow the coordinate names of :mod:`servodae.models`
-(planar: ``p = (s, l)``, ``x = (x, z)``; rotary: ``p = (phi, s, l)``,
-``x = (x, y, z)``).  A model with other coordinates is drawn as its load
-path only.
 """
 
 from __future__ import annotations
@@ -27,6 +25,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..io import atomic_path
+from .presentation import _keys, scene_for, unit, units
 
 __all__ = [
     "unit",
@@ -37,12 +36,12 @@ __all__ = [
     "animate",
     "animation_formats",
     "plot_convergence",
-    "geometry",
 ]
 
-_ANGLE_PREFIXES = ("phi", "varphi", "theta", "psi", "alpha", "beta", "vartheta")
 NUM_STYLE = dict(color="C3", marker="o", markersize=3.5, markerfacecolor="none", markeredgewidth=0.9)
 REF_STYLE = dict(color="k", linewidth=1.3)
+#: Instants drawn by :func:`plot_snapshots` by default.
+SNAPSHOTS = 7
 
 
 def _pyplot():
@@ -67,40 +66,10 @@ def _save(fig, path, dpi: int = 110) -> Path:
 
 
 # -- names and units -----------------------------------------------------------
-def _is_angle(name: str) -> bool:
-    return name.startswith(_ANGLE_PREFIXES)
-
-
-def unit(crane, name: str) -> str:
-    """Physical unit of quantity ``name`` of ``crane`` (SI, for axis labels).
-
-    Coordinates named like angles (``phi``, ``theta1``, ...) are in rad, other
-    coordinates in m; ``_dot`` adds ``/s``.  Controls named ``M...`` or
-    ``T...`` (torques), or acting only on angle coordinates, are in N m,
-    other controls in N.  Unknown quantities get no unit.
-    """
-    if name == "t":
-        return "s"
-    dot = name.endswith("_dot")
-    base = name[:-4] if dot else name
-    coords = [s.name for s in crane.p + crane.x]
-    if getattr(crane, "minimal", None) is not None:
-        coords += [s.name for s in crane.minimal[0]]
-    if base in coords:
-        u = "rad" if _is_angle(base) else "m"
-        return u + "/s" if dot else u
-    controls = [s.name for s in crane.u]
-    if base in controls and not dot:
-        if base[:1] in ("M", "T"):
-            return "N m"
-        row = crane.B1[controls.index(base), :]
-        acts_on = [crane.p[j].name for j in range(row.shape[1]) if row[0, j] != 0]
-        return "N m" if acts_on and all(_is_angle(n) for n in acts_on) else "N"
-    return ""
-
-
-def axis_label(crane, name: str) -> str:
-    u = unit(crane, name)
+def axis_label(crane, name: str, table: Mapping[str, str] | None = None) -> str:
+    """``"name [unit]"``, or ``name`` for a quantity without a unit
+    (:func:`servodae.report.presentation.unit`)."""
+    u = unit(crane, name, table)
     return f"{name} [{u}]" if u else name
 
 
@@ -154,6 +123,7 @@ def plot_comparison(
         for i in range(0, len(r), ncols):
             layout.append(list(r[i : i + ncols]))
     nrows = len(layout)
+    table = units(crane)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.55 * nrows + 0.7), squeeze=False)
     t = np.asarray(num["t"])
     dense = t.size > 80
@@ -171,7 +141,7 @@ def plot_comparison(
             if dense:
                 ax.plot(t, num[name], color=style["color"], linewidth=0.8, linestyle="--", zorder=3)
             ax.plot(t, num[name], linestyle="none", markevery=every, label=num_label, zorder=4, **style)
-            ax.set_ylabel(axis_label(crane, name))
+            ax.set_ylabel(axis_label(crane, name, table))
             ax.set_xlabel("t [s]")
             ax.grid(True, alpha=0.3)
     handles, labels = axes[0][0].get_legend_handles_labels()
@@ -191,140 +161,15 @@ def plot_comparison(
     return _save(fig, path)
 
 
-def _keys(obj) -> list[str]:
-    if hasattr(obj, "columns") and callable(obj.columns):
-        return list(obj.columns())
-    return list(obj.keys())
-
-
-# -- crane drawings ------------------------------------------------------------------
-def geometry(crane) -> str:
-    """``"planar"``, ``"rotary"`` or ``"load"`` (load path only) by coordinate names."""
-    p = tuple(s.name for s in crane.p)
-    x = tuple(s.name for s in crane.x)
-    if p == ("s", "l") and x == ("x", "z"):
-        return "planar"
-    if p == ("phi", "s", "l") and x == ("x", "y", "z"):
-        return "rotary"
-    return "load"
-
-
-class _Scene:
-    """Static parts of a crane drawing plus factories for moving parts."""
-
-    def __init__(self, ax, crane, values: Mapping[str, Any]):
-        self.ax = ax
-        self.kind = geometry(crane)
-        self.v = {k: np.asarray(values[k]) for k in _keys(values) if k in [s.name for s in crane.p + crane.x] or k == "t"}
-        self.load_names = [s.name for s in crane.x]
-        v = self.v
-        if self.kind == "planar":
-            xs = np.concatenate([v["s"], v["x"]])
-            lo, hi = xs.min(), xs.max()
-            span = max(hi - lo, 1.0)
-            self.box_w = 0.07 * span + 0.15
-            self.box_h = 0.45 * self.box_w
-            zmin = min(v["z"].min(), 0.0)
-            ax.plot([lo - 0.15 * span, hi + 0.15 * span], [0, 0], color="0.35", linewidth=3, solid_capstyle="butt", zorder=1)
-            ax.plot(v["x"], v["z"], color="0.6", linestyle=":", linewidth=1, zorder=1, label="load path")
-            ax.set_xlim(lo - 0.18 * span, hi + 0.18 * span)
-            ax.set_ylim(zmin - 0.1 * span, 0.25 * span)
-            ax.set_aspect("equal")
-            ax.set_xlabel("x [m]")
-            ax.set_ylabel("z [m]")
-            ax.grid(True, alpha=0.25)
-        elif self.kind == "rotary":
-            x, y, z = v["x"], v["y"], v["z"]
-            self.bridge = 1.15 * max(v["s"].max(), 1.0)
-            self.ground = min(z.min(), 0.0) - 0.6
-            ax.plot([0, 0], [0, 0], [self.ground, 0.35], color="0.2", linewidth=4, zorder=1)
-            ax.plot(x, y, z, color="0.6", linestyle=":", linewidth=1, label="load path")
-            r = self.bridge
-            th = np.linspace(0, 2 * np.pi, 120)
-            ax.plot(r * np.cos(th), r * np.sin(th), np.full_like(th, self.ground), color="0.85", linewidth=0.8)
-            lim = r * 1.05
-            ax.set_xlim(-lim, lim)
-            ax.set_ylim(-lim, lim)
-            ax.set_zlim(self.ground, 0.5)
-            ax.set_box_aspect((2 * lim, 2 * lim, 0.5 - self.ground))
-            ax.set_xlabel("x [m]")
-            ax.set_ylabel("y [m]")
-            ax.set_zlabel("z [m]")
-            ax.view_init(elev=24, azim=-58)
-        else:
-            pts = [v[n] for n in self.load_names]
-            note = "load only: no crane drawing for these coordinates"
-            if len(pts) == 3:
-                ax.text2D(0.98, 0.02, note, transform=ax.transAxes, ha="right", fontsize=7, color="0.4")
-            else:
-                ax.text(0.98, 0.02, note, transform=ax.transAxes, ha="right", fontsize=7, color="0.4")
-            if len(pts) == 3:
-                ax.plot(*pts, color="0.6", linestyle=":", linewidth=1, label="load path")
-                ax.set_zlabel(f"{self.load_names[2]} [m]")
-            else:
-                ax.plot(pts[0], pts[1] if len(pts) > 1 else np.zeros_like(pts[0]), color="0.6", linestyle=":", label="load path")
-                ax.set_aspect("equal", adjustable="datalim")
-            ax.set_xlabel(f"{self.load_names[0]} [m]")
-            if len(pts) > 1:
-                ax.set_ylabel(f"{self.load_names[1]} [m]")
-
-    def add(self, color, alpha: float = 1.0, label: str | None = None) -> dict:
-        ax = self.ax
-        kw = dict(color=color, alpha=alpha)
-        if self.kind == "planar":
-            from matplotlib.patches import Rectangle
-
-            box = Rectangle((0, 0), self.box_w, self.box_h, facecolor=color, edgecolor="k", linewidth=0.8, alpha=alpha, zorder=4)
-            ax.add_patch(box)
-            (rope,) = ax.plot([], [], linewidth=1.2, zorder=3, **kw)
-            (load,) = ax.plot([], [], "o", markersize=11, markeredgecolor="k", zorder=5, label=label, **kw)
-            return {"box": box, "rope": rope, "load": load}
-        if self.kind == "rotary":
-            (bridge,) = ax.plot([], [], [], linewidth=3, **kw)
-            (trolley,) = ax.plot([], [], [], "s", markersize=7, markeredgecolor="k", **kw)
-            (rope,) = ax.plot([], [], [], linewidth=1.2, **kw)
-            (load,) = ax.plot([], [], [], "o", markersize=9, markeredgecolor="k", label=label, **kw)
-            return {"bridge": bridge, "trolley": trolley, "rope": rope, "load": load}
-        if len(self.load_names) == 3:
-            (load,) = ax.plot([], [], [], "o", markersize=9, markeredgecolor="k", label=label, **kw)
-        else:
-            (load,) = ax.plot([], [], "o", markersize=9, markeredgecolor="k", label=label, **kw)
-        return {"load": load}
-
-    def set(self, parts: dict, k: int) -> list:
-        v = self.v
-        if self.kind == "planar":
-            s, x, z = v["s"][k], v["x"][k], v["z"][k]
-            parts["box"].set_xy((s - self.box_w / 2, 0.0))
-            parts["rope"].set_data([s, x], [0.0, z])
-            parts["load"].set_data([x], [z])
-        elif self.kind == "rotary":
-            c, sn = np.cos(v["phi"][k]), np.sin(v["phi"][k])
-            s = v["s"][k]
-            x, y, z = v["x"][k], v["y"][k], v["z"][k]
-            parts["bridge"].set_data_3d([0, self.bridge * c], [0, self.bridge * sn], [0, 0])
-            parts["trolley"].set_data_3d([s * c], [s * sn], [0])
-            parts["rope"].set_data_3d([s * c, x], [s * sn, y], [0, z])
-            parts["load"].set_data_3d([x], [y], [z])
-        else:
-            pts = [[v[n][k]] for n in self.load_names]
-            if len(pts) == 3:
-                parts["load"].set_data_3d(*pts)
-            else:
-                parts["load"].set_data(pts[0], pts[1] if len(pts) > 1 else [0.0])
-        return list(parts.values())
-
-
-def _figure_for(crane):
+# -- drawings ------------------------------------------------------------------------
+def _scene(crane, values):
+    """Figure, axes and the problem's :class:`~servodae.report.presentation.Scene`
+    (its presentation's, or the generic load drawing)."""
     plt = _pyplot()
-    kind = geometry(crane)
-    three_d = kind == "rotary" or (kind == "load" and len(crane.x) == 3)
-    if three_d:
-        fig = plt.figure(figsize=(7.2, 5.6))
-        ax = fig.add_subplot(projection="3d")
-    else:
-        fig, ax = plt.subplots(figsize=(7.2, 4.4))
-    return fig, ax
+    cls = scene_for(crane)
+    fig = plt.figure(figsize=cls.figsize)
+    ax = fig.add_subplot(projection="3d") if cls.three_d else fig.add_subplot()
+    return fig, cls(ax, crane, values)
 
 
 def plot_snapshots(values: Mapping[str, Any], crane, path, times: Sequence[float] | None = None, title: str = "") -> Path:
@@ -336,20 +181,21 @@ def plot_snapshots(values: Mapping[str, Any], crane, path, times: Sequence[float
         Positions over time (``t`` and the crane and load coordinates),
         usually the flat reference on a fine grid.
     times : sequence of float, optional
-        Instants to draw; default 7 evenly spaced over the maneuver.
+        Instants to draw; default :data:`SNAPSHOTS` evenly spaced over the
+        maneuver.
     """
     plt = _pyplot()
     t = np.asarray(values["t"])
     if times is None:
-        times = np.linspace(t[0], t[-1], 7)
+        times = np.linspace(t[0], t[-1], SNAPSHOTS)
     idx = [int(np.argmin(np.abs(t - tk))) for tk in times]
-    fig, ax = _figure_for(crane)
-    scene = _Scene(ax, crane, values)
+    fig, scene = _scene(crane, values)
+    ax = scene.ax
     cmap = plt.get_cmap("viridis")
     for i, k in enumerate(idx):
         color = cmap(i / max(len(idx) - 1, 1))
         parts = scene.add(color, alpha=0.9, label=f"t = {t[k]:.3g} s")
-        scene.set(parts, k)
+        scene.move(parts, scene.at(k))
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
     if title:
         ax.set_title(title, fontsize=10)
@@ -402,11 +248,11 @@ def animate(
     frame_t = np.linspace(t[0], t[-1], nframes)
     idx = np.searchsorted(t, frame_t).clip(0, t.size - 1)
     speed = duration / (nframes / fps) if duration > 0 else 1.0
-    fig, ax = _figure_for(crane)
-    scene = _Scene(ax, crane, values)
+    fig, scene = _scene(crane, values)
+    ax = scene.ax
     parts = scene.add("C0")
     label = f"   ({speed:.2g}x speed)" if speed > 1.05 else ""
-    if len(crane.x) == 3 and scene.kind != "planar":
+    if scene.three_d:
         text = ax.text2D(0.02, 0.95, "", transform=ax.transAxes)
     else:
         text = ax.text(0.02, 0.93, "", transform=ax.transAxes)
@@ -416,7 +262,7 @@ def animate(
 
     def update(i):
         text.set_text(f"t = {t[idx[i]]:5.2f} s{label}")
-        return scene.set(parts, idx[i]) + [text]
+        return scene.move(parts, scene.at(idx[i])) + [text]
 
     anim = animation.FuncAnimation(fig, update, frames=nframes, blit=False)
     writer = animation.PillowWriter(fps=fps) if formats[suffix] == "pillow" else animation.FFMpegWriter(fps=fps)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-PLANAR_AT_REST_MW = -0.1 * 100 * 9.81  # -r m g, seed Sect. 6.4 data (ERRATA: physical facts)
+PLANAR_AT_REST_MW = -0.1 * 100 * 9.81  # -r m g, seed Sect. 6.4 data (the errata of the seed's transcription: physical facts)
 
 
 def run(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -1,4 +1,4 @@
-"""Round trip (STYLE.md 6): computed controls fed into a forward simulation.
+"""Round trip: computed controls fed into a forward simulation (seed eqs. (1a), (15), (22a)-(22c)).
 
 The flat controls must keep the load on its path to within 1e-6 m, backward
 Euler controls within a deviation that shrinks like dt, and wrong controls
@@ -151,7 +151,7 @@ def test_unknown_method():
     assert set(INTERPOLATIONS) == {"exact", "linear", "hold", "cubic", "quintic"}
 
 
-# --- the compiled forward model agrees with the symbolic one (STYLE.md 7) -------------------
+# --- the compiled forward model agrees with the symbolic one ----------------------------------
 
 
 def _symbolic(servo, point):
@@ -183,8 +183,9 @@ def test_forward_kernel_matches_symbolic(name):
 
 
 def test_rest_is_kept_with_rest_controls():
-    """At rest the winch torque -r m g holds the load (ERRATA.md): holding
-    the t = 0 controls of a maneuver that starts at rest keeps it there briefly."""
+    """At rest the winch torque -r m g holds the load (the errata of the
+    seed's transcription): holding the t = 0 controls of a maneuver that
+    starts at rest keeps it there briefly."""
     crane = servodae.models.planar()
     sol = servodae.solve(crane, "flat", dt=0.001, t_end=0.05)
     assert sol["M_w"][0] == pytest.approx(-98.1)

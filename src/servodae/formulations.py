@@ -20,7 +20,8 @@ from typing import Callable, Mapping
 import numpy as np
 import sympy as sp
 
-from .codegen.kernels import _atomic_write, cache_dir, compile_dae, load_kernels
+from .codegen.kernels import cache_dir, compile_dae, load_kernels
+from .io import write_text
 from .errors import ModelError
 from .problems import ServoProblem
 from .reductions import REDUCTIONS, crane_blocks, get_reduction
@@ -111,7 +112,7 @@ class Formulation:
         if meta is None:
             meta = self._derive()
             if meta_path is not None:
-                _atomic_write(meta_path, json.dumps(meta))
+                write_text(meta_path, json.dumps(meta))
         self._bind(meta)
 
     @property

@@ -177,7 +177,7 @@ def test_cache_refuses_an_unregistered_name():
 
 def test_presentation_survives_copies():
     crane = servodae.models.planar()
-    assert crane.presentation is None and CraneProblem.presentation is None
+    assert crane.presentation is not None and CraneProblem.presentation is None  # catalogue models set theirs
     crane.presentation = drawing = object()
     for copy in (crane.with_params(m=50.0), crane.with_reference(None), crane.with_reference(None).with_params(g=9.0)):
         assert copy.presentation is drawing

@@ -35,7 +35,7 @@ import sympy as sp
 
 from ..errors import AssumptionError, InfeasibleTrajectoryError, ModelError, ServoDAEError, SplitError
 from ..problems import CraneProblem
-from ..reductions.extension import crane_blocks
+from ..reductions import crane_blocks
 from ..reference import FlatReference
 from ..symbolic import derivative
 from ..symbolic import matrix_function as _matrix_function

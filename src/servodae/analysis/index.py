@@ -25,7 +25,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..problems import CraneProblem, ServoProblem
-from ..reductions.extension import index5_form, minimal_index5_form
+from ..reductions import index5_form, minimal_index5_form
 from ..symbolic import DAE, base_of, derivative, order_of
 
 __all__ = ["differentiation_index"]

@@ -24,7 +24,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..problems import CraneProblem, ServoProblem
-from ..reductions.extension import null_space_basis, sample_point
+from ..reductions import null_space_basis, sample_point
 from ..symbolic import matrix_function as _matrix_function
 
 __all__ = ["Realization", "realization"]

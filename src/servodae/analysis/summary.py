@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from ..formulations import formulation
 from ..problems import CraneProblem
-from ..reductions.extension import index5_form, redundant_form
+from ..reductions import index5_form, redundant_form
 from .assumption1 import check_assumption1
 from .index import differentiation_index
 from .realization import realization

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import inspect
-import io
 import os
 import re
 import sys
@@ -133,7 +132,7 @@ def load_model(spec: str, start=None, end=None, duration=None):
         for opt, val, key in (("--from", start, "start"), ("--to", end, "end")):
             if val is not None:
                 if len(val) != dim:
-                    coords = "x, z" if dim == 2 else "x, y, z" if dim == 3 else f"{dim} numbers"
+                    coords = ", ".join(s.name for s in cat[spec]().x)  # the model's own load coordinates
                     raise UserError(f"{opt} needs {dim} load coordinates ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
                 kw[key] = tuple(val)
         if duration is not None:
@@ -256,20 +255,10 @@ def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None 
         raise UserError(f"{option} {path}: directory {parent} is not writable")
 
 
-def _csv_text(columns: dict) -> str:
-    import numpy as np
+def _fmt_err(crane, name: str, v: float, table=None) -> str:
+    from ..report.presentation import unit
 
-    names = list(columns)
-    buf = io.StringIO()
-    buf.write(",".join(names) + "\n")
-    np.savetxt(buf, np.column_stack([np.asarray(columns[n], dtype=float) for n in names]), delimiter=",", fmt="%.12g")
-    return buf.getvalue()
-
-
-def _fmt_err(crane, name: str, v: float) -> str:
-    from ..report.plotting import unit
-
-    u = unit(crane, name)
+    u = unit(crane, name, table)
     return f"{name} {v:.3g}{' ' + u if u else ''}"
 
 
@@ -284,8 +273,9 @@ def cmd_reproduce(args) -> int:
 
 def cmd_solve(args) -> int:
     import servodae
+    from ..io import atomic_path
+    from ..report.presentation import units
     from ..solving import METHOD_SPECS
-    from ..report.plotting import atomic_path
 
     if args.method not in METHOD_SPECS:
         raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
@@ -309,7 +299,8 @@ def cmd_solve(args) -> int:
     if spec.integrator != "block":
         try:
             err = sol.errors([s.name for s in crane.u + crane.p])
-            lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v) for k, v in err.items()))
+            table = units(crane)
+            lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v, table) for k, v in err.items()))
         except servodae.ModelError as e:
             lines.append(f"no flat reference to compare with: {_one_line(e)}")
     deviation = None
@@ -318,7 +309,8 @@ def cmd_solve(args) -> int:
     with contextlib.ExitStack() as stack:
         if args.out and not to_stdout:
             tmp = stack.enter_context(atomic_path(args.out))
-            sol.to_csv(tmp)
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                sol.to_csv(fh)
         if args.plot:
             from ..report.plotting import plot_comparison
 
@@ -338,7 +330,7 @@ def cmd_solve(args) -> int:
                 ref_label="REF (flat solution)",
             )
     if to_stdout:
-        sys.stdout.write(_csv_text({n: sol[n] for n in sol.columns()}))
+        sol.to_csv(sys.stdout)
     if args.out and not to_stdout:
         lines.append(f"wrote {args.out}: {sol.t.size} rows, columns {', '.join(sol.columns())}")
     if args.plot:

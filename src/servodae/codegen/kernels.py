@@ -27,7 +27,6 @@ import hashlib
 import importlib.util
 import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -36,6 +35,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from ..io import write_text
 from ..symbolic import DAE
 from ..symbolic import derivative, order_of, symbol
 
@@ -306,16 +306,8 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
         return _LOADED[key]
     path = cache_dir() / f"k_{key}.py"
     if not path.exists():
-        _atomic_write(path, kernel_source(dae, outputs, cond_exprs))
+        write_text(path, kernel_source(dae, outputs, cond_exprs))
     return load_kernels(key, [n for n, _ in outputs], [n for n, _ in conditions])
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write whole or not at all: a concurrent run never sees half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 
 
 def load_kernels(key: str, output_names, condition_names) -> Kernels:

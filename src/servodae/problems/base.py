@@ -155,6 +155,7 @@ class ProblemBase:
         "_blocks_cache",  # crane_blocks: pivots of Remark 1 at the reference's t0
         "_feasible_reference",  # reference and parameters already checked for feasibility
         "_formulations",  # compiled formulations by name
+        "_servo_forms",  # servo_forms: minimal extensions down to index 1, pivots at the sample points
         "_projection_blocks_cache",  # projection_blocks: pivots at the sample point, by split
     )
     #: Caches of the symbolic model alone; shared by copies.

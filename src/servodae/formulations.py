@@ -52,11 +52,15 @@ def _model_key(crane, form: str) -> str:
     names, the values that steer pivoting (initial guess, reference at t0)
     and the source of the derivation code."""
     here = Path(__file__).parent
-    parts = [form, crane.name]
-    parts += [sp.srepr(e) for e in (crane.M, crane.f, crane.B1, crane.g)]
-    parts += [repr([s.name for s in seq]) for seq in (crane.p, crane.x, crane.u, crane.lam, crane.gamma, crane.param_symbols)]
-    parts += [sp.srepr(c.expr) + c.quantity + c.remedy for c in crane.conditions]
-    if crane.minimal is not None:
+    parts = [form, type(crane).__name__, crane.name]
+    if isinstance(crane, ServoProblem):
+        parts += [sp.srepr(e) for e in (crane.M, crane.f, crane.B, crane.s)]
+        parts += [repr([s.name for s in seq]) for seq in (crane.mu, crane.u, crane.gamma, crane.param_symbols)]
+    else:
+        parts += [sp.srepr(e) for e in (crane.M, crane.f, crane.B1, crane.g)]
+        parts += [repr([s.name for s in seq]) for seq in (crane.p, crane.x, crane.u, crane.lam, crane.gamma, crane.param_symbols)]
+    parts += [sp.srepr(c.expr) + c.quantity + c.remedy for c in getattr(crane, "conditions", ())]
+    if getattr(crane, "minimal", None) is not None:
         parts += [repr([s.name for s in crane.minimal[0]]), sp.srepr(crane.minimal[1]), repr(crane.minimal_split)]
     parts.append(repr(sorted((k.name, round(v, 12)) for k, v in crane.initial_guess.items())))
     if crane.reference is not None:
@@ -96,7 +100,6 @@ class Formulation:
         self._dae = dae
         if crane is not None:
             self.params = crane.param_values()
-            self.jets = crane.reference_jets
         meta_path = None
         meta = None
         if dae is None:
@@ -181,6 +184,7 @@ class Formulation:
         kin = [f"kinematic relation {s.name}' = {s.name}_dot" for s in dae.q]
         return dict(
             kernel=self.kernels.key,
+            gamma_order=dae.gamma_order,
             name=dae.name,
             index=dae.index,
             nq=nq,
@@ -194,6 +198,10 @@ class Formulation:
         )
 
     def _bind(self, meta: dict) -> None:
+        self.gamma_order = meta.get("gamma_order", 4)
+        if self.problem is not None:
+            order = self.gamma_order
+            self.jets = lambda t: self.problem.reference_jets(t, order)
         self.name = meta["name"]
         self.index = meta["index"]
         self.nq = meta["nq"]
@@ -211,17 +219,21 @@ class Formulation:
         crane, dae = self.crane, self.dae
         rel = self._relations()
         known = set(dae.variables)
-        wanted = list(crane.p) + list(crane.x) + list(crane.u) + list(crane.lam)
-        wanted += [derivative(s) for s in crane.p] + [derivative(s) for s in crane.x]
-        if self.servo is not None:
-            wanted += [derivative(s) for s in self.servo.mu]
+        if isinstance(crane, ServoProblem):
+            wanted = list(crane.mu) + list(crane.u) + [derivative(s) for s in crane.mu]
+        else:
+            wanted = list(crane.p) + list(crane.x) + list(crane.u) + list(crane.lam)
+            wanted += [derivative(s) for s in crane.p] + [derivative(s) for s in crane.x]
+            if self.servo is not None:
+                wanted += [derivative(s) for s in self.servo.mu]
         outputs = []
         for s in wanted:
             if s in known or s.name in [n for n, _ in outputs]:
                 continue
             outputs.append((s.name, self._resolve(s, rel)))
-        conditions = [(c.quantity, self._resolve(c.expr, rel)) for c in crane.conditions]
-        return self._meta(outputs, conditions, [c.remedy for c in crane.conditions])
+        conds = getattr(crane, "conditions", ())
+        conditions = [(c.quantity, self._resolve(c.expr, rel)) for c in conds]
+        return self._meta(outputs, conditions, [c.remedy for c in conds])
 
     # -- symbolic relations ----------------------------------------------------
     def _relations(self) -> dict:
@@ -230,6 +242,8 @@ class Formulation:
         for dummy, meaning in dae.dummies.items():
             rel[meaning] = dummy
         known = set(dae.variables)
+        if isinstance(crane, ServoProblem):
+            return rel
         if self.servo is not None:
             mu, phi = crane.minimal
             mud = sp.Matrix([rel.get(derivative(s), derivative(s)) for s in mu])

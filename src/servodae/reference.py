@@ -12,7 +12,7 @@ import sympy as sp
 from .errors import ModelError
 from .formulations import formulation
 from .integrators import BlockSolve
-from .problems import CraneProblem
+from .problems import CraneProblem, ServoProblem
 from .symbolic import derivative
 from .symbolic import matrix_function as _matrix_function
 
@@ -33,9 +33,21 @@ class FlatReference:
     ``(l, phi) -> (-l, phi + pi)``).
     """
 
-    def __init__(self, crane: CraneProblem):
+    def __init__(self, crane):
+        if isinstance(crane, ServoProblem):
+            if crane.reference is None:
+                raise ModelError("the problem has no reference trajectory")
+            self.crane = crane
+            self.form = formulation(crane, "flat")
+            if self.form.nq:
+                raise ModelError(
+                    f"{crane.name!r} is not differentially flat: its index-1 form keeps internal dynamics in "
+                    f"{', '.join(self.form.variable_names[: self.form.nq])} (Remark 6); servodae cannot yet "
+                    "compute the exact inverse of such servo problems in minimal coordinates"
+                )
+            return
         if not isinstance(crane, CraneProblem):
-            raise ModelError(f"the flat reference (13) needs a crane in redundant coordinates; got {type(crane).__name__}")
+            raise ModelError(f"the exact inverse needs a CraneProblem or a ServoProblem; got {type(crane).__name__}")
         if crane.a != len(crane.p):
             raise ModelError(
                 f"the flat reference needs a = n - a (got a = {crane.a}, n - a = {len(crane.p)}); "
@@ -49,7 +61,8 @@ class FlatReference:
 
     def _guess(self) -> np.ndarray:
         st = {}
-        for s in self.crane.p:
+        coords = self.crane.mu if isinstance(self.crane, ServoProblem) else self.crane.p
+        for s in coords:
             st[s] = self.crane.initial_guess.get(s, 1.0)
             st[derivative(s)] = 0.0
             st[derivative(s, 2)] = 0.0
@@ -74,7 +87,7 @@ class FlatReference:
             fine = np.linspace(ref.t0, max(ts.max(), ref.t0), CONTINUATION_POINTS) if ts.max() > ref.t0 else np.array([ref.t0])
             grid = np.union1d(np.concatenate([[lo], fine]), ts)
             idx = np.searchsorted(grid, ts)
-        gam = crane.reference_jets(grid)
+        gam = self.form.jets(grid)
         Y, _ = BlockSolve().integrate(self.form, grid, self._guess(), gam, what="flat reference (13a)-(13d)")
         if dense:
             return t, Y, gam
@@ -97,13 +110,21 @@ class FlatReference:
         and the minimal coordinates with their derivatives."""
         t0 = self.crane.reference.t0 if t0 is None else t0
         t, Y, gam = self.solve([t0])
-        return state_from(self.crane, self.form.named(Y, gam), gam[0])
+        return state_from(self.crane, self.form.named(Y, gam), gam[0, : 3 * self.crane.a])
 
 
-def state_from(crane: CraneProblem, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
+def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
     """Consistent values ``symbol -> value`` from row ``k`` of the flat
     solution ``vals`` (by name) and the reference jets at that time."""
     st = {}
+    if isinstance(crane, ServoProblem):
+        for s in crane.mu:
+            st[s] = vals[s.name][k]
+            st[derivative(s)] = vals[s.name + "_hat"][k]
+            st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
+        for s in crane.u:
+            st[s] = vals[s.name][k]
+        return st
     for s in crane.p:
         st[s] = vals[s.name][k]
         st[derivative(s)] = vals[s.name + "_hat"][k]

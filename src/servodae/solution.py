@@ -9,6 +9,7 @@ import numpy as np
 
 from .formulations import formulation
 from .io import write_csv
+from .problems import ServoProblem
 from .reference import FlatReference, minimal_coordinates
 
 __all__ = ["Solution", "write_csv"]
@@ -58,7 +59,10 @@ class Solution:
         """Column order: ``t``, crane and load coordinates, controls,
         multipliers, velocities, then the rest (dummies, minimal coordinates)."""
         c = self.problem
-        head = [s.name for s in c.p + c.x + c.u + c.lam] + [f"{s.name}_dot" for s in c.p + c.x]
+        if isinstance(c, ServoProblem):
+            head = [s.name for s in c.mu + c.u] + [f"{s.name}_dot" for s in c.mu]
+        else:
+            head = [s.name for s in c.p + c.x + c.u + c.lam] + [f"{s.name}_dot" for s in c.p + c.x]
         head = [n for n in head if n in self.values]
         rest = [n for n in self.values if n not in head]
         return ["t"] + head + rest
@@ -72,7 +76,7 @@ class Solution:
 
     def _complete_reference(self) -> None:
         ref = self._ref
-        if self.problem.minimal is not None and any(s.name not in ref for s in self.problem.minimal[0]):
+        if getattr(self.problem, "minimal", None) is not None and any(s.name not in ref for s in self.problem.minimal[0]):
             ref.update(_minimal_reference(self, ref))
 
     def errors(self, names=None) -> dict[str, float]:
@@ -94,7 +98,7 @@ class Solution:
         for i, name in enumerate(flat.variable_names):
             if name in st:
                 Y[:, i] = st[name]
-        gam = c.reference_jets(self.t)
+        gam = flat.jets(self.t)
         r = np.zeros(flat.n)
         out = {}
         mod = flat.kernels.module

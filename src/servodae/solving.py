@@ -17,9 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .analysis import check_feasibility
-from .errors import ConvergenceError, InconsistentInitialValuesError, Status
+from .errors import ConvergenceError, InconsistentInitialValuesError, ModelError, Status
 from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
+from .problems import ServoProblem
 from .reductions import REDUCTIONS
 from .reference import FlatReference, state_from
 from .solution import Solution
@@ -100,6 +101,12 @@ def _check_reference_once(problem) -> None:
     """Cheap checks on the reference alone (cable tension, smoothness,
     masses), once per problem, reference, parameters and guess: they give the
     right message before Newton could wander to the mirror branch."""
+    if isinstance(problem, ServoProblem):
+        if problem.reference is None:
+            raise ModelError(f"problem {problem.name!r} has no reference trajectory; set one with with_reference()")
+        order = formulation(problem, "flat").gamma_order
+        problem.reference.require(order, f"the servo constraints of {problem.name!r} (index {2 * (order // 2) + 1})")
+        return
     key = (tuple(problem.param_values()), tuple(sorted((s.name, v) for s, v in problem.initial_guess.items())))
     seen = getattr(problem, "_feasible_reference", None)
     if seen is None or seen[0] is not problem.reference or seen[1] != key:
@@ -139,7 +146,8 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
     try:
         _, Yr, gam = ref.solve(t)
     except IntegrationFailure:
-        check_feasibility(problem)  # the clearer message, if it applies
+        if not isinstance(problem, ServoProblem):
+            check_feasibility(problem)  # the clearer message, if it applies
         raise
     ref_values = ref.form.named(Yr, gam)
     if integ.kind == "algebraic" and f is ref.form:
@@ -150,6 +158,8 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
         y0 = f.y_from_state(state_from(problem, ref_values, gam[0]))
         if initial:
             _check_initial(f, y0, initial)
+        if f.gamma_order != ref.form.gamma_order:  # another kernel layout of the reference jets
+            gam = f.jets(t)
         try:
             Y, stats = integ.integrate(f, t, y0, gam)
         except IntegrationFailure as failure:
@@ -198,7 +208,8 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
     except ConvergenceError as failure:
         # a Newton failure is often an infeasible path in disguise (rope
         # length through zero, Assumption 1 failing): say so if it is one
-        check_feasibility(problem)
+        if not isinstance(problem, ServoProblem):
+            check_feasibility(problem)
         raise failure
 
 

@@ -197,11 +197,15 @@ class ProblemBase:
         """Parameter values in the order of :attr:`param_symbols`, shape (len(params),)."""
         return np.array([self.params[k] for k in self.param_symbols], dtype=float)
 
-    def reference_jets(self, t) -> np.ndarray:
-        """Reference derivatives in kernel layout, shape (len(t), 5 * a)."""
+    def reference_jets(self, t, order: int = GAMMA_ORDER) -> np.ndarray:
+        """Reference derivatives in kernel layout, shape (len(t), (order + 1) * a)."""
         if self.reference is None:
             raise ModelError(f"problem {self.name!r} has no reference trajectory; set one with with_reference()")
-        return self.reference.jets(np.atleast_1d(np.asarray(t, dtype=float)), GAMMA_ORDER)
+        return self.reference.jets(np.atleast_1d(np.asarray(t, dtype=float)), order)
+
+    def gamma_symbols_to(self, order: int) -> list[sp.Symbol]:
+        """``[gamma^(k)_i for k in 0..order for i in 0..a-1]`` (kernel layout of ``order``)."""
+        return [s for m in gamma_jets(self.gamma, order) for s in m]
 
     # -- copies ------------------------------------------------------------------
     def with_reference(self, reference, initial_guess=None) -> ProblemBase:

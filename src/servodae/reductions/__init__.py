@@ -25,6 +25,7 @@ from .crane import crane_blocks, extended_form, flat_form, hessenberg_form, inde
 from .extension import extend, null_space_basis, pivot_split, sample_point
 from .minimal import minimal_form, minimal_form_from_extended, minimal_index5_form, minimal_split
 from .projection import projection_blocks, projection_form
+from .servo import servo_exact_form, servo_forms, servo_index3_form
 
 __all__ = [
     "Reduction",
@@ -46,6 +47,9 @@ __all__ = [
     "minimal_split",
     "projection_form",
     "projection_blocks",
+    "servo_forms",
+    "servo_index3_form",
+    "servo_exact_form",
 ]
 
 
@@ -61,7 +65,8 @@ class Reduction:
         ``build(problem) -> DAE``.
     requires : str
         ``"crane"`` (redundant coordinates (2)), ``"minimal"`` (a
-        :class:`ServoProblem`, or a crane with a coordinate map (15)).
+        :class:`ServoProblem`, or a crane with a coordinate map (15)),
+        ``"any"``.
     description : str
         What the form is, with the seed's equation numbers.
     methods : dict
@@ -98,11 +103,27 @@ def _split(problem):
 
 
 def _minimal(problem) -> DAE:
+    if isinstance(problem, ServoProblem):
+        return servo_index3_form(problem)  # (21) when it has index 3, else a later round
     return minimal_form(_servo(problem), split=_split(problem))
 
 
 def _minimal_index5(problem) -> DAE:
+    if isinstance(problem, ServoProblem):
+        return servo_forms(problem)[0]  # with its true index 2r + 1
     return minimal_index5_form(_servo(problem))
+
+
+def _flat(problem) -> DAE:
+    if isinstance(problem, ServoProblem):
+        return servo_exact_form(problem)
+    return flat_form(problem)
+
+
+def _index5(problem) -> DAE:
+    if isinstance(problem, ServoProblem):
+        return servo_forms(problem)[0]
+    return index5_form(problem)
 
 
 def _projection(problem) -> DAE:
@@ -117,9 +138,9 @@ REDUCTIONS: dict[str, Reduction] = {
     for r in [
         Reduction(
             "flat",
-            flat_form,
-            "crane",
-            "index-1 form (13a)-(13d)",
+            _flat,
+            "any",
+            "index-1 form (13a)-(13d) (for a servo problem: the last minimal extension)",
             {"block": "flat"},
         ),
         Reduction(
@@ -137,7 +158,7 @@ REDUCTIONS: dict[str, Reduction] = {
             "projected index-3 form (P1)-(P3) of Blajer and Kolodziejczyk",
             {"be": "projection", "radau": "radau-projection"},
         ),
-        Reduction("index5", index5_form, "crane", "unreduced index-5 form (2a)-(2c)", {"be": "be-index5", "radau": "radau-index5"}),
+        Reduction("index5", _index5, "any", "unreduced index-5 form (2a)-(2c)", {"be": "be-index5", "radau": "radau-index5"}),
         Reduction("extended", extended_form, "crane", "minimally extended index-3 form (4a)-(4e)"),
         Reduction("hessenberg", hessenberg_form, "crane", "index-3 form (12a)-(12b)"),
         Reduction("minimal-index5", _minimal_index5, "minimal", "unreduced index-5 form (23a)-(23b) in minimal coordinates"),

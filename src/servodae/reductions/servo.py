@@ -110,7 +110,9 @@ def _rounds(servo: ServoProblem) -> list[DAE]:
     forms: list[DAE] = [d5]
     for rnd in range(1, f + 1):
         if rnd == 1:
-            dae = minimal_form(servo, split=minimal_split(servo, None))
+            # the seed's split when the problem comes from a crane (Sect. 6.3), else by pivoting
+            split = getattr(servo.crane, "minimal_split", None) if servo.crane is not None else None
+            dae = minimal_form(servo, split=minimal_split(servo, split))
         else:
             base = DAE(
                 f"servo problem with {len(K) - a} hidden constraint(s)",
@@ -188,8 +190,10 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
         wb = (Jd * Jb.adjugate(method="berkowitz")).applyfunc(sp.expand)
         h = -det * rows[d] + sum((wb[0, j] * rows[b[j]] for j in range(len(b))), sp.S.Zero)
     else:
+        det = sp.S.One
         h = rows[d]
     h = sp.expand(h.xreplace({s: 0 for s in top}))
+    h = _without_factors_of(tidy(h), tidy(det))
     # velocity terms must cancel identically: compare with all velocities zeroed
     hv0 = h.xreplace({s: 0 for s in velocity})
     for pt in pts:
@@ -203,6 +207,42 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
     if h == 0:  # pragma: no cover - a zero combination means a dependent system
         raise ModelError(f"{servo.name}: the equations of motion are dependent (round {rnd})")
     return h
+
+
+def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:
+    """``h`` with the factors it shares with the fraction-free multiplier ``det``.
+
+    ``h = det * (the combination with J_b^-1)``: a factor of ``det`` (the
+    rotary crane's ``l sin(theta2) + s``, ``sin(theta2)``, ...) would make the
+    hidden constraint degenerate where it vanishes, e.g. with the load at rest
+    below the trolley.  Factored over the symbols and the trigonometric
+    functions as generators.
+    """
+    if det.is_number:
+        return h
+    h, det = _sin_normal(h), _sin_normal(det)
+    try:
+        _, dfac = sp.factor_list(det)
+        coeff, hfac = sp.factor_list(h)
+    except sp.PolynomialError:  # pragma: no cover - not polynomial in any generators
+        return h
+    spurious = {sp.expand(f) for f, _ in dfac} | {sp.expand(-f) for f, _ in dfac}
+    kept = [f**k for f, k in hfac if sp.expand(f) not in spurious]
+    return sp.expand(coeff * sp.Mul(*kept)) if kept else h
+
+
+def _sin_normal(e: sp.Expr) -> sp.Expr:
+    """``cos(x)^k -> cos(x)^(k mod 2) (1 - sin(x)^2)^(k div 2)``, expanded: a
+    normal form of polynomials in sines and cosines, so that factors match."""
+
+    def is_cos_power(x):
+        return x.is_Pow and isinstance(x.base, sp.cos) and x.exp.is_Integer and x.exp >= 2
+
+    def lower(x):
+        arg, k = x.base.args[0], int(x.exp)
+        return sp.cos(arg) ** (k % 2) * (1 - sp.sin(arg) ** 2) ** (k // 2)
+
+    return sp.expand(sp.expand(e).replace(is_cos_power, lower))
 
 
 def _pivot_columns(A: np.ndarray) -> list[int]:

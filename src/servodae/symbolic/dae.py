@@ -16,7 +16,7 @@ from typing import Any
 import sympy as sp
 
 from ..errors import ModelError
-from .jets import derivative
+from .jets import base_of, derivative, order_of
 
 __all__ = ["Equation", "DAE"]
 
@@ -90,9 +90,20 @@ class DAE:
             )
 
     @property
+    def gamma_order(self) -> int:
+        """Highest derivative of the reference the equations use (at least 4,
+        the layout of the seed's forms); 0 for a DAE without a problem."""
+        if self.problem is None:
+            return 0
+        bases = set(self.problem.gamma)
+        used = [order_of(s) for e in self.equations for s in e.expr.free_symbols if base_of(s) in bases]
+        return max([4] + used)
+
+    @property
     def input_symbols(self) -> list:
-        """Exogenous symbols in kernel layout (the ``gam`` array of the kernels)."""
-        return list(self.problem.gamma_symbols) if self.problem is not None else list(self.inputs)
+        """Exogenous symbols in kernel layout (the ``gam`` array of the kernels):
+        with a problem, its reference jets up to :attr:`gamma_order`."""
+        return list(self.problem.gamma_symbols_to(self.gamma_order)) if self.problem is not None else list(self.inputs)
 
     @property
     def param_symbols(self) -> list:

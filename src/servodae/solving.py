@@ -86,6 +86,8 @@ def time_grid(reference, dt: float, t_end: float | None = None) -> np.ndarray:
     if isinstance(dt, bool) or not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"step size dt = {dt!r} must be a positive number")
     dt = float(dt)
+    if reference is None:
+        raise ModelError("the problem has no reference trajectory; give it one (reference=servodae.rest_to_rest(...)) or use with_reference()")
     t0 = reference.t0
     t_end = reference.tf if t_end is None else float(t_end)
     span = t_end - t0

@@ -26,6 +26,7 @@ reduction              constraints extended             result
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import numpy as np
@@ -151,8 +152,8 @@ def extend(
         if np.linalg.matrix_rank(A) < len(q2):
             raise SplitError(f"the block of the Jacobian of {list(constraints)} for the split {q2} is singular (condition (16))")
     tdep = set(q) | set(prob.gamma)
-    c1 = diff_t(c, tdep)
-    c2 = diff_t(c1, tdep)
+    c1 = c.applyfunc(lambda e: _diff_t(e, frozenset(tdep)))
+    c2 = c1.applyfunc(lambda e: _diff_t(e, frozenset(tdep)))
     dummies = {}
     sub = {}
     for s in q2:
@@ -177,6 +178,13 @@ def extend(
     all_dummies = dict(dae.dummies)
     all_dummies.update(dummies)
     return DAE(name, q1, z, eqs, index, all_dummies, tuple(labels), roles, prob, key=f"{dae.key}|ext{labels}{[s.name for s in q2]}")
+
+
+@functools.lru_cache(maxsize=4096)
+def _diff_t(expr: sp.Expr, tdep: frozenset) -> sp.Expr:
+    """Memoized :func:`diff_t`: repeated extensions (:mod:`.servo`) extend
+    the constraints of earlier rounds again."""
+    return diff_t(expr, tdep)
 
 
 def rows(label: str, exprs, names) -> list[Equation]:

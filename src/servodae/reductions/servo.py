@@ -194,6 +194,13 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
         h = rows[d]
     h = sp.expand(h.xreplace({s: 0 for s in top}))
     h = _without_factors_of(tidy(h), tidy(det))
+    hats = sorted(h.free_symbols & {s for s in velocity if s in dae.dummies}, key=str)
+    if hats:
+        # velocity dummies of algebraic coordinates (a double pendulum's upper
+        # rope angle rate): their values from the first derivatives K' of the
+        # constraints, so that what is left depends on the differential
+        # velocities only where the constraint is truly on velocity level
+        h = _eliminate_hats(dae, h, velocity)
     # velocity terms must cancel identically: compare with all velocities zeroed
     hv0 = h.xreplace({s: 0 for s in velocity})
     for pt in pts:
@@ -207,6 +214,30 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
     if h == 0:  # pragma: no cover - a zero combination means a dependent system
         raise ModelError(f"{servo.name}: the equations of motion are dependent (round {rnd})")
     return h
+
+
+def _eliminate_hats(dae: DAE, h: sp.Expr, velocity) -> sp.Expr:
+    """``h`` with every velocity dummy replaced through ``K' = 0`` (linear in
+    them): the numerator, without the factors of the determinant."""
+    first = [e.expr for e in dae.equations if e.label in ("(21d)", "(c')")]
+    hats = [s for s in velocity if s in dae.dummies]
+    Kp = sp.Matrix(first)
+    A = Kp.jacobian(sp.Matrix(hats))
+    rest = Kp.xreplace({s: 0 for s in hats})
+    det = sp.expand(A.det(method="berkowitz"))
+    adj = A.adjugate(method="berkowitz")
+    # A hats + rest = 0  ->  det * hats = -adj rest
+    scaled = (-adj * rest).applyfunc(sp.expand)
+    degree = max(sp.Poly(h, *hats).total_degree(), 1) if h.free_symbols & set(hats) else 0
+    # h is polynomial in the hats: multiply by det^degree and substitute det * hat
+    poly = sp.Poly(h, *hats)
+    out = sp.S.Zero
+    for monom, coeff in poly.terms():
+        term = coeff * det ** (degree - sum(monom))
+        for e, s in zip(monom, range(len(hats))):
+            term *= scaled[s] ** e
+        out += term
+    return _without_factors_of(tidy(sp.expand(out)), tidy(det))
 
 
 def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:

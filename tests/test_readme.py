@@ -19,6 +19,14 @@ def test_readme_python_example_runs(tmp_path):
     assert (tmp_path / "my_crane.csv").read_text().startswith("t,s,l,x,z,F_t,M_w,lambda")
 
 
+def test_readme_servo_example_runs(tmp_path):
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    block = next(b for b in blocks if "chain(3)" in b)
+    res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[7, 5, 3, 1]"
+
+
 def test_readme_starts_with_the_two_commands():
     lines = [ln for ln in README.read_text().splitlines() if ln.strip()]
     cmds = lines[lines.index("```bash") + 1 : lines.index("```bash") + 3]

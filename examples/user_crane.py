@@ -50,6 +50,8 @@ def main(dt: float = 0.01):
     print(f"backward Euler on (25), dt = {dt}: max errors against the flat reference (order 1 in dt)")
     for name, err in errors.items():
         print(f"  {name:>8}: {err:.3e}   (max |{name}| = {abs(ref[name]).max():.4g})")
+    # the round trip: drive the crane (2a)-(2b) with these controls, no servo constraint
+    print(f"forward simulation with the backward Euler controls: {servodae.verify(sol)}")
     print(servodae.analyze(crane))
     return sol, errors
 

@@ -1,11 +1,18 @@
-"""Round trip: computed controls fed into a forward simulation (seed eqs. (1a), (15), (22a)-(22c)).
+"""Round trip: computed controls fed into a forward simulation of a crane,
+in minimal coordinates (seed eqs. (1a), (15), (22a)-(22c)) and in redundant
+coordinates (2a)-(2b), with and without a coordinate map.
 
 The flat controls must keep the load on its path to within 1e-6 m, backward
 Euler controls within a deviation that shrinks like dt, and wrong controls
-must be seen to be wrong.
+must be seen to be wrong.  Both coordinates simulate the same motion.  The
+cost is linear in the number of samples of the reference.
 """
 
 from __future__ import annotations
+
+import runpy
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +26,7 @@ from servodae.symbolic.jets import derivative
 from servodae.verification import INTERPOLATIONS, Verification, forward_model, verify
 
 FLAT_TOL = 1e-6  # m
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "user_crane.py"
 from _strategies import PROPERTY, SLOW_PLANAR  # noqa: E402
 
 
@@ -40,6 +48,7 @@ def test_flat_round_trip_catalogue(catalogue_crane):
     v = verify(sol)
     assert isinstance(v, Verification)
     assert v.interpolation == "exact"
+    assert v.coordinates == "minimal" and v.constraint_drift is None  # the catalogue cranes have a map
     assert v.deviation.shape == (v.t.size, catalogue_crane.a)
     assert np.all(np.isin(sol.t, v.t))
     assert v.t[0] == sol.t[0] and v.t[-1] == sol.t[-1]
@@ -144,9 +153,9 @@ def test_non_finite_controls_rejected():
         verify(Solution(sol.t, values, crane, sol.formulation, sol.method), "linear")
 
 
-def test_unknown_method():
+def test_unknown_interpolation():
     sol = _flat(servodae.models.planar())
-    with pytest.raises(ValueError, match="unknown method 'spline'"):
+    with pytest.raises(servodae.ParameterError, match="unknown interpolation 'spline'.*linear.*be-redundant"):
         verify(sol, "spline")
     assert set(INTERPOLATIONS) == {"exact", "linear", "hold", "cubic", "quintic"}
 
@@ -204,3 +213,169 @@ def test_plot_writes_png_atomically(tmp_path):
     out = v.plot(tmp_path / "sub" / "deviation.png")
     assert out.exists() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in out.parent.iterdir()) == ["deviation.png"]
+
+
+# --- redundant coordinates (2a)-(2b): the index-1 form with Baumgarte stabilization ------------
+
+
+def test_redundant_round_trip_catalogue(catalogue_crane):
+    """The constrained system (2a)-(2b) driven by the flat controls keeps
+    the load on its path and the constraints to the integrator's tolerance,
+    and agrees with the simulation in minimal coordinates."""
+    sol = _flat(catalogue_crane)
+    v = verify(sol, coordinates="redundant")
+    w = verify(sol)
+    assert v.coordinates == "redundant" and v.interpolation == "exact"
+    assert v.max_deviation < FLAT_TOL
+    assert 0.0 <= v.constraint_drift < 1e-8 and 0.0 <= v.velocity_drift < 1e-7
+    assert np.all(np.isin(["x", "z", "x_dot", "z_dot", "l", "l_dot"], list(v.states)))
+    np.testing.assert_allclose(v.deviation, w.deviation, atol=5e-10)
+    # the redundant load coordinates are the map of the minimal ones (15)
+    np.testing.assert_allclose(v.states["l"], w.states["l"], atol=1e-9)
+
+
+@pytest.mark.parametrize("name, steps", [("planar", (0.05, 0.025, 0.0125)), ("rotary", (0.5, 0.25, 0.125))])
+def test_redundant_backward_euler_matches_minimal(name, steps):
+    """Backward Euler controls: both coordinates see the same O(dt) deviation."""
+    crane = servodae.models.get(name)
+    dev = []
+    for dt in steps:
+        sol = servodae.solve(crane, "be-redundant", dt)
+        v, w = verify(sol, coordinates="redundant"), verify(sol, coordinates="minimal")
+        assert v.max_deviation == pytest.approx(w.max_deviation, rel=1e-7)
+        assert v.constraint_drift < 1e-9
+        dev.append(v.max_deviation)
+    slope = np.polyfit(np.log(steps), np.log(dev), 1)[0]
+    assert abs(slope - 1.0) < 0.15, (steps, dev, slope)
+
+
+def test_unknown_coordinates():
+    sol = _flat(servodae.models.planar())
+    with pytest.raises(servodae.ParameterError, match="unknown coordinates 'cartesian'.*minimal, redundant"):
+        verify(sol, coordinates="cartesian")
+
+
+# --- a user's crane: the luffing boom of examples/user_crane.py, without and with a map --------------
+
+
+def _boom(with_map: bool) -> servodae.CraneProblem:
+    """The example's crane as users write it (no map), or the same crane
+    with the map ``q = phi(beta, l, theta)`` (15) through the boom tip, which
+    contains the parameter ``L_b``."""
+    crane = runpy.run_path(str(EXAMPLE), run_name="user_crane")["boom_crane"]()
+    if not with_map:
+        return crane
+    beta, l, theta, L_b = (servodae.symbol(n) for n in ("beta", "l", "theta", "L_b"))
+    phi = sp.Matrix([beta, l, L_b * sp.cos(beta) + l * sp.sin(theta), L_b * sp.sin(beta) - l * sp.cos(theta)])
+    return servodae.CraneProblem(
+        crane.p, crane.x, crane.M, crane.f, crane.B1, crane.g, crane.u, lam=crane.lam, gamma=crane.gamma,
+        params=crane.params, reference=crane.reference, minimal=((beta, l, theta), phi),
+        initial_guess=crane.initial_guess, conditions=crane.conditions, name="boom-mapped",
+    )
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["no-map", "map"])
+def boom(request):
+    return _boom(request.param)
+
+
+BOOM_STEPS = (0.04, 0.02, 0.01)
+
+
+@pytest.fixture(scope="module")
+def boom_backward_euler(boom):
+    return [servodae.solve(boom, "be-redundant", dt) for dt in BOOM_STEPS]
+
+
+def test_boom_flat_round_trip(boom):
+    v = verify(_flat(boom, 40))
+    assert v.coordinates == ("redundant" if boom.minimal is None else "minimal")
+    assert v.interpolation == "exact"
+    assert v.max_deviation < FLAT_TOL
+    if boom.minimal is None:
+        assert v.constraint_drift < 1e-7  # g = (|x - tip|^2 - l^2)/2 in m^2, l about 8 m
+    else:
+        assert verify(_flat(boom, 40), coordinates="redundant").max_deviation < FLAT_TOL
+
+
+def test_boom_backward_euler_first_order(boom, boom_backward_euler):
+    """Backward Euler controls of the boom crane, linear in time: the
+    deviation halves with dt (measured 1.94, 0.994, 0.503 m: the boom is
+    driven open loop, a 2 % torque error moves the tip by metres)."""
+    dev = [verify(sol).max_deviation for sol in boom_backward_euler]
+    slope = np.polyfit(np.log(BOOM_STEPS), np.log(dev), 1)[0]
+    assert abs(slope - 1.0) < 0.1, (dev, slope)
+    assert dev == pytest.approx([1.94, 0.994, 0.503], rel=0.02)
+
+
+def test_boom_map_and_redundant_agree(boom_backward_euler):
+    """With the map (which contains L_b) the crane can be simulated both
+    ways: the same motion."""
+    crane = boom_backward_euler[0].problem
+    if crane.minimal is None:
+        with pytest.raises(servodae.ModelError, match="needs a coordinate map.*coordinates='redundant'"):
+            verify(boom_backward_euler[0], coordinates="minimal")
+        return
+    for sol in boom_backward_euler:
+        v, w = verify(sol, coordinates="redundant"), verify(sol)
+        np.testing.assert_allclose(v.deviation, w.deviation, atol=1e-8)
+        np.testing.assert_allclose(v.states["beta"], w.states["beta"], atol=1e-9)
+
+
+# --- cost: linear in the number of samples ---------------------------------------------------------
+
+
+def test_sampled_reference_cost_is_linear():
+    """A reference from 1001 samples has 996 pieces; exact controls are
+    sampled with a few intervals per piece and a bounded refinement, counted
+    by ``control_samples``.  (A
+    floor of 32 per piece, doubled up to 8192 wherever the round-off at the
+    joins stopped the error from falling, took 3 GB for 401 samples and
+    > 6 GB for 2001.)"""
+    crane = servodae.models.planar()
+    ref = crane.reference
+    t = np.linspace(ref.t0, ref.tf, 1001)
+    start = ref.evaluate(ref.t0, 0)[0][:, 0]
+    path = servodae.from_samples(t, np.c_[start[0] + 0.5 * np.sin(0.5 * t), start[1] + 0.2 * np.sin(0.3 * t)])
+    sol = servodae.solve(crane.with_reference(path), "flat", dt=0.06)
+    pieces = path.breakpoints.size - 1
+    v = verify(sol)
+    assert v.interpolation == "exact" and v.segments == pieces
+    # the flat points evaluated bound the memory (one row of the flat form each)
+    assert v.control_samples < 20 * t.size
+    assert v.max_deviation < FLAT_TOL
+    lin = verify(servodae.solve(crane.with_reference(path), "be-redundant", dt=0.06))
+    assert lin.segments == sol.t.size - 1 and lin.control_samples == 0
+
+
+# --- errors -------------------------------------------------------------------------------------
+
+
+def test_simulation_failure_names_time_and_remedy():
+    """A trolley force of 1e200 N from t = 1 s on overflows the
+    accelerations: the error names the time and the remedy, with no
+    traceback or warning from inside SciPy and no NaN result."""
+    crane = servodae.models.planar()
+    sol = servodae.solve(crane, "be-redundant", 0.1)
+    values = dict(sol.values)
+    values["F_t"] = np.where(sol.t > 1.0, 1e200, values["F_t"])
+    wrong = Solution(sol.t, values, crane, sol.formulation, sol.method)
+    for coordinates in ("minimal", "redundant"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(servodae.ConvergenceError, match=r"forward simulation of 'planar'.*failed at t = 1(\.\d+)? s.*finer dt.*interpolation"):
+                verify(wrong, coordinates=coordinates)
+
+
+def test_bad_arguments():
+    sol = servodae.solve(servodae.models.planar(), "be-redundant", 0.1)
+    with pytest.raises(servodae.ParameterError, match="unknown integrator 'Euler'.*DOP853"):
+        verify(sol, integrator="Euler")
+    with pytest.raises(servodae.ParameterError, match="tolerances must be positive"):
+        verify(sol, rtol=0.0)
+    values = {k: v for k, v in sol.values.items() if k != "M_w"}
+    with pytest.raises(servodae.ModelError, match="no control.*M_w"):
+        verify(Solution(sol.t, values, sol.problem, sol.formulation, sol.method))
+    with pytest.raises(servodae.ParameterError, match="quintic interpolation needs at least 6 time points.*smaller dt"):
+        short = servodae.solve(servodae.models.planar(), "be-redundant", 0.1, t_end=0.3)
+        verify(short, "quintic")

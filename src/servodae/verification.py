@@ -854,9 +854,10 @@ def _simulate(model, segments, x, par, t_report, name, integrator, rtol, atol, o
 
     X = np.empty((t_report.size, x.size))
     nfev = 0
+    other = "DOP853" if integrator == "Radau" else "Radau"
     advice = (
         "the controls drive the model into a singular configuration or away from its path -- check them, "
-        "solve with a finer dt, try another interpolation ('linear', 'cubic', 'quintic') or integrator='Radau'"
+        f"solve with a finer dt, try another interpolation ('linear', 'cubic', 'quintic') or integrator={other!r}"
     )
     for seg in segments:
         try:

@@ -9,14 +9,14 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from .errors import ModelError
+from .errors import ConvergenceError, ModelError
 from .formulations import formulation
 from .integrators import BlockSolve
 from .problems import CraneProblem, ServoProblem
 from .symbolic import derivative
 from .symbolic import matrix_function as _matrix_function
 
-__all__ = ["FlatReference", "minimal_coordinates"]
+__all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "minimal_coordinates"]
 
 #: Continuation points on ``[t0, max t]`` when the requested times are sparse
 #: or unsorted: fine enough that Newton never jumps to the mirror branch.
@@ -127,8 +127,9 @@ def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
         return st
     for s in crane.p:
         st[s] = vals[s.name][k]
-        st[derivative(s)] = vals[s.name + "_hat"][k]
-        st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
+        st[derivative(s)] = (vals[s.name + "_hat"] if s.name + "_hat" in vals else vals[s.name + "_dot"])[k]
+        if s.name + "_tilde" in vals:  # not for the internal dynamics, differential in (13)
+            st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
     jets = np.asarray(jets).reshape(-1, crane.a)
     for i, s in enumerate(crane.x):
         for j in range(3):
@@ -220,3 +221,205 @@ def _lstsq(D: np.ndarray, r: np.ndarray) -> np.ndarray:
     DtD = np.einsum("tni,tnj->tij", D, D)
     Dtr = np.einsum("tni,nt->ti", D, r)
     return np.linalg.solve(DtD, Dtr[..., None])[..., 0].T
+
+
+class InternalDynamicsReference:
+    """The reference for a crane with internal dynamics (``a < n - a``, Remark 6).
+
+    The index-1 form (13a)-(13d) keeps differential coordinates ``q`` (the
+    internal dynamics); their motion is not determined by the servo
+    constraints but by an ODE driven by them.  Here that ODE is integrated by
+    SciPy's ``solve_ivp`` (Radau, ``rtol = 1e-10``), independently of
+    servodae's own integrators, with the algebraic unknowns ``z`` and the
+    accelerations ``q''`` of (13) solved by Newton's method at every
+    right-hand-side evaluation (on the compiled residual and Jacobian).
+
+    The start is consistent: by default the internal dynamics are at rest at
+    ``t0`` (``q' = q'' = 0``, ``q`` solved with everything else from (13));
+    ``initial`` (name -> value for ``q`` and ``q_dot``) sets another start.
+
+    Before integrating, the internal dynamics are checked for stability along
+    the reference: the eigenvalues of their linearization ``d(q, q')'/d(q, q')``
+    at the sample times.  An eigenvalue with positive real part (a
+    non-minimum-phase problem, whose controls would grow without bound) is
+    refused with :class:`~servodae.errors.ModelError` naming the mode.
+    (Stable inversion of non-minimum-phase systems, e.g. Devasia, Chen &
+    Paden 1996 or Seifried 2014, is a boundary-value problem outside the
+    seed's method.)
+    """
+
+    rtol = 1e-10
+    atol = 1e-12
+
+    def __init__(self, crane: CraneProblem, initial: dict | None = None):
+        if crane.reference is None:
+            raise ModelError("the problem has no reference trajectory")
+        self.crane = crane
+        self.form = formulation(crane, "flat")
+        self.nq = self.form.nq
+        if not self.nq:
+            raise ModelError(f"{crane.name!r} has no internal dynamics; use FlatReference")
+        self.initial = dict(initial or {})
+        self._mod = self.form.kernels.module
+        f = self.form
+        self._rows = np.arange(self.nq, f.n)  # the equations; the first nq rows are q' = q_dot
+        self._unk = np.r_[np.arange(2 * self.nq, f.n)]  # z
+        self._z0 = self._guess()[2 * self.nq :]
+
+    def _guess(self) -> np.ndarray:
+        st = {}
+        for s in self.crane.p:
+            st[s] = self.crane.initial_guess.get(s, 1.0)
+            st[derivative(s)] = 0.0
+            st[derivative(s, 2)] = 0.0
+        for s in self.crane.u:
+            st[s] = 0.0
+        return self.form.y_from_state(st)
+
+    def _res(self, y, yp, gam):
+        f = self.form
+        r = np.empty(f.n)
+        Jy = np.zeros((f.n, f.n))
+        Jyp = np.zeros((f.n, 2 * self.nq))
+        self._mod._resjac(y, yp, gam, f.params, r, Jy, Jyp)
+        return r, Jy, Jyp
+
+    def _algebraic(self, t: float, q, qd, z, qdd, gam):
+        """Newton on (13) for ``z`` and ``q''`` at given ``q, q'``."""
+        nq = self.nq
+        y = np.concatenate([q, qd, z])
+        yp = np.concatenate([qd, qdd])
+        for _ in range(30):
+            r, Jy, Jyp = self._res(y, yp, gam)
+            A = np.hstack([Jy[self._rows][:, 2 * nq :], Jyp[self._rows][:, nq:]])
+            try:
+                step = np.linalg.solve(A, -r[self._rows])
+            except np.linalg.LinAlgError:
+                raise ConvergenceError(
+                    f"internal dynamics of {self.crane.name!r}: singular Jacobian of (13) at t = {t:.6g} s "
+                    "(Assumption 1 may fail there: check with servodae analyze)"
+                ) from None
+            y[2 * nq :] += step[: len(z)]
+            yp[nq:] += step[len(z) :]
+            if np.max(np.abs(step)) < 1e-12 * (1 + np.max(np.abs(y))):
+                return y[2 * nq :].copy(), yp[nq:].copy()
+        raise ConvergenceError(
+            f"internal dynamics of {self.crane.name!r}: Newton's method on (13) did not converge at t = {t:.6g} s; "
+            "check the trajectory's feasibility"
+        )
+
+    def rest_state(self) -> np.ndarray:
+        """Unknowns of (13) at ``t0`` with the internal dynamics at rest (or as ``initial`` sets them)."""
+        t0 = self.crane.reference.t0
+        gam = self.form.jets([t0])[0]
+        nq, f = self.nq, self.form
+        y = self._guess()
+        names = f.variable_names
+        given = {k: float(v) for k, v in self.initial.items()}
+        unknown = [k for k in given if k not in names[: 2 * nq]]
+        if unknown:
+            raise ModelError(
+                f"initial values {unknown} are not internal states; the internal dynamics of {self.crane.name!r} "
+                f"have the states {names[: 2 * nq]}"
+            )
+        free_q = [i for i in range(nq) if names[i] not in given]
+        for i in range(2 * nq):
+            if names[i] in given:
+                y[i] = given[names[i]]
+        # at rest: q' = q'' = 0 unless given; Newton on (13) for the free q and z
+        yp = np.concatenate([y[nq : 2 * nq], np.zeros(nq)])
+        cols = free_q + list(range(2 * nq, f.n))
+        for _ in range(40):
+            r, Jy, Jyp = self._res(y, yp, gam)
+            A = Jy[self._rows][:, cols]
+            if A.shape[0] != A.shape[1]:  # q given: z and q'' from (13)
+                z, qdd = self._algebraic(t0, y[:nq], y[nq : 2 * nq], y[2 * nq :], yp[nq:], gam)
+                y[2 * nq :] = z
+                return y
+            step = np.linalg.lstsq(A, -r[self._rows], rcond=None)[0]
+            y[cols] += step
+            if np.max(np.abs(step)) < 1e-12 * (1 + np.max(np.abs(y))):
+                return y
+        raise ConvergenceError(f"{self.crane.name!r}: no equilibrium of the internal dynamics at t0 = {t0:g} s")
+
+    def linearization(self, t: float, y: np.ndarray, gam: np.ndarray) -> np.ndarray:
+        """``A = d(q, q')'/d(q, q')`` of the internal dynamics at one point."""
+        nq = self.nq
+        yp = np.concatenate([y[nq : 2 * nq], np.zeros(nq)])
+        z, qdd = self._algebraic(t, y[:nq], y[nq : 2 * nq], y[2 * nq :], yp[nq:], gam)
+        yy = np.concatenate([y[: 2 * nq], z])
+        r, Jy, Jyp = self._res(yy, np.concatenate([y[nq : 2 * nq], qdd]), gam)
+        Jsol = np.hstack([Jy[self._rows][:, 2 * nq :], Jyp[self._rows][:, nq:]])
+        Jx = Jy[self._rows][:, : 2 * nq] + np.hstack([np.zeros((len(self._rows), nq)), Jyp[self._rows][:, :nq]])
+        D = -np.linalg.solve(Jsol, Jx)[len(z) :]  # d q'' / d(q, q')
+        return np.vstack([np.hstack([np.zeros((nq, nq)), np.eye(nq)]), D])
+
+    def check_stability(self, times: np.ndarray, Y: np.ndarray, gam: np.ndarray) -> float:
+        """The largest real part of the eigenvalues along the path; refuses a positive one."""
+        worst, where = -np.inf, None
+        for k in range(len(times)):
+            ev, vec = np.linalg.eig(self.linearization(times[k], Y[k], gam[k]))
+            i = int(np.argmax(ev.real))
+            if ev[i].real > worst:
+                worst, where = float(ev[i].real), (times[k], ev[i], vec[:, i])
+        scale = max(1.0, 1.0 / max(self.crane.reference.tf - self.crane.reference.t0, 1e-300))
+        if worst > 1e-8 * scale:
+            t, lam, v = where
+            names = self.form.variable_names[: 2 * self.nq]
+            mode = ", ".join(f"{n}: {abs(c):.2g}" for n, c in zip(names, v / max(np.max(np.abs(v)), 1e-300)) if abs(c) > 1e-3)
+            raise ModelError(
+                f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue "
+                f"{lam.real:.4g}{lam.imag:+.4g}j at t = {t:.6g} s, mode ({mode}); the exact controls would grow "
+                "without bound, so servodae refuses them (stable inversion is a boundary-value problem outside "
+                "the method of minimal extension)"
+            )
+        return worst
+
+    def solve(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unknowns of (13) at the increasing times ``t`` (from ``t0``); ``(t, Y, gam)``."""
+        from scipy.integrate import solve_ivp
+
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ref, nq = self.crane.reference, self.nq
+        if t.size > 1 and not np.all(np.diff(t) > 0):
+            raise ValueError("the internal-dynamics reference needs increasing times")
+        y0 = self.rest_state()
+        state = {"z": y0[2 * nq :].copy(), "qdd": np.zeros(nq)}
+
+        def rhs(tt, x):
+            g = self.form.jets([tt])[0]
+            z, qdd = self._algebraic(tt, x[:nq], x[nq:], state["z"], state["qdd"], g)
+            state["z"], state["qdd"] = z, qdd
+            return np.concatenate([x[nq:], qdd])
+
+        t_end = float(t[-1])
+        if t_end > ref.t0:
+            sol = solve_ivp(rhs, (ref.t0, t_end), y0[: 2 * nq], method="Radau", t_eval=t, rtol=self.rtol, atol=self.atol)
+            if sol.status != 0:
+                raise ConvergenceError(f"internal dynamics of {self.crane.name!r}: {sol.message} (at t = {sol.t[-1]:.6g} s)")
+            X = sol.y.T
+        else:
+            X = y0[None, : 2 * nq]
+        gam = self.form.jets(t)
+        Y = np.empty((t.size, self.form.n))
+        z, qdd = y0[2 * nq :].copy(), np.zeros(nq)
+        for k in range(t.size):
+            z, qdd = self._algebraic(t[k], X[k, :nq], X[k, nq:], z, qdd, gam[k])
+            Y[k, : 2 * nq], Y[k, 2 * nq :] = X[k], z
+        self.check_stability(t[:: max(1, t.size // 50)], Y[:: max(1, t.size // 50)], gam[:: max(1, t.size // 50)])
+        return t, Y, gam
+
+    def __call__(self, t) -> dict[str, np.ndarray]:
+        t, Y, gam = self.solve(t)
+        out = self.form.named(Y, gam)
+        out["t"] = t
+        return out
+
+
+def exact_reference(problem, initial: dict | None = None):
+    """The reference of ``problem``: :class:`FlatReference` when it is
+    differentially flat, :class:`InternalDynamicsReference` for a crane with
+    internal dynamics (``a < n - a``)."""
+    if isinstance(problem, CraneProblem) and problem.a < len(problem.p):
+        return InternalDynamicsReference(problem, initial)
+    return FlatReference(problem)

@@ -10,7 +10,7 @@ import numpy as np
 from .formulations import formulation
 from .io import write_csv
 from .problems import ServoProblem
-from .reference import FlatReference, minimal_coordinates
+from .reference import exact_reference, minimal_coordinates
 
 __all__ = ["Solution", "write_csv"]
 
@@ -70,7 +70,7 @@ class Solution:
     def reference(self) -> dict[str, np.ndarray]:
         """The flat (exact) solution at the same times, by name."""
         if self._ref is None:
-            self._ref = FlatReference(self.problem)(self.t)
+            self._ref = exact_reference(self.problem)(self.t)
             self._complete_reference()
         return self._ref
 

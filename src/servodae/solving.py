@@ -22,7 +22,7 @@ from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
 from .problems import ServoProblem
 from .reductions import REDUCTIONS
-from .reference import FlatReference, state_from
+from .reference import InternalDynamicsReference, exact_reference, state_from
 from .solution import Solution
 
 __all__ = ["MethodSpec", "METHOD_SPECS", "solve", "integrate", "flat_solution", "time_grid"]
@@ -144,7 +144,11 @@ def integrate(problem, integrator: str | Integrator, form: str | Formulation, dt
 def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Solution:
     integ = get_integrator(integrator) if isinstance(integrator, str) else integrator
     f = formulation(problem, form) if isinstance(form, str) else form
-    ref = FlatReference(problem)
+    ref = exact_reference(problem)
+    if isinstance(ref, InternalDynamicsReference) and initial:
+        # the internal states are free: the user's values set them, the rest is checked
+        ref.initial = {k: v for k, v in initial.items() if k in ref.form.variable_names[: 2 * ref.nq]}
+        initial = {k: v for k, v in initial.items() if k not in ref.initial}
     try:
         _, Yr, gam = ref.solve(t)
     except IntegrationFailure:
@@ -217,7 +221,7 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
 
 def flat_solution(problem, t) -> Solution:
     """The flat reference at times ``t`` (any order) as a :class:`Solution`."""
-    ref = FlatReference(problem)
+    ref = exact_reference(problem)
     vals = ref(np.asarray(t, dtype=float))
     return Solution(vals["t"], vals, problem, ref.form, get_integrator("block"), reference=vals)
 

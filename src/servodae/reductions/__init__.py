@@ -141,7 +141,7 @@ REDUCTIONS: dict[str, Reduction] = {
             _flat,
             "any",
             "index-1 form (13a)-(13d) (for a servo problem: the last minimal extension)",
-            {"block": "flat"},
+            {"block": "flat", "be": "be-index1", "radau": "radau-index1"},
         ),
         Reduction(
             "redundant",

@@ -229,10 +229,14 @@ class InternalDynamicsReference:
     The index-1 form (13a)-(13d) keeps differential coordinates ``q`` (the
     internal dynamics); their motion is not determined by the servo
     constraints but by an ODE driven by them.  Here that ODE is integrated by
-    SciPy's ``solve_ivp`` (Radau, ``rtol = 1e-10``), independently of
-    servodae's own integrators, with the algebraic unknowns ``z`` and the
+    the compiled 3-stage Radau IIA on steps of at most ``span / REF_STEPS``
+    (order 5 in every component of an index-1 DAE: round-off level), landing
+    on every requested time.  ``method = "scipy"`` integrates the internal ODE
+    by SciPy's ``solve_ivp`` instead (Radau, ``rtol = 1e-10``), independently
+    of servodae's integrators, with the algebraic unknowns ``z`` and the
     accelerations ``q''`` of (13) solved by Newton's method at every
-    right-hand-side evaluation (on the compiled residual and Jacobian).
+    right-hand-side evaluation (slow: the tests use it as the independent
+    check).
 
     The start is consistent: by default the internal dynamics are at rest at
     ``t0`` (``q' = q'' = 0``, ``q`` solved with everything else from (13));
@@ -377,13 +381,49 @@ class InternalDynamicsReference:
 
     def solve(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unknowns of (13) at the increasing times ``t`` (from ``t0``); ``(t, Y, gam)``."""
-        from scipy.integrate import solve_ivp
-
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        ref, nq = self.crane.reference, self.nq
+        ref = self.crane.reference
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise ValueError("the internal-dynamics reference needs increasing times")
+        if t[0] < ref.t0:
+            raise ValueError(f"the internal-dynamics reference starts at t0 = {ref.t0:g} s")
         y0 = self.rest_state()
+        Y = self._scipy(t, y0) if self.method == "scipy" else self._radau(t, y0)
+        gam = self.form.jets(t)
+        step = max(1, t.size // 50)
+        self.check_stability(t[::step], Y[::step], gam[::step])
+        return t, Y, gam
+
+    #: Steps of the Radau IIA reference per maneuver (at least): its error,
+    #: O(h^5) in every component of an index-1 DAE, is then at round-off.
+    REF_STEPS = 4000
+    method = "radau"
+
+    def _radau(self, t: np.ndarray, y0: np.ndarray) -> np.ndarray:
+        """3-stage Radau IIA on (13) with steps of at most span / REF_STEPS,
+        landing on every requested time (one compiled call per interval)."""
+        from .integrators import RadauIIA, RunStats
+        from .integrators.radau import radau_steps
+
+        ref = self.crane.reference
+        h = (ref.tf - ref.t0) / self.REF_STEPS
+        integ, stats = RadauIIA(), RunStats()
+        Y = np.empty((t.size, self.form.n))
+        y, a = y0, ref.t0
+        for k, b in enumerate(t):
+            if b > a:
+                m = int(np.ceil((b - a) / h - 1e-9))
+                y = radau_steps(integ, self.form, np.linspace(a, b, m + 1), y, stats)[-1]
+            Y[k] = y
+            a = b
+        return Y
+
+    def _scipy(self, t: np.ndarray, y0: np.ndarray) -> np.ndarray:
+        """``solve_ivp`` (Radau, tight tolerances) on the internal ODE; slow
+        (Python per right-hand side), independent of servodae's integrators."""
+        from scipy.integrate import solve_ivp
+
+        ref, nq = self.crane.reference, self.nq
         state = {"z": y0[2 * nq :].copy(), "qdd": np.zeros(nq)}
 
         def rhs(tt, x):
@@ -406,8 +446,7 @@ class InternalDynamicsReference:
         for k in range(t.size):
             z, qdd = self._algebraic(t[k], X[k, :nq], X[k, nq:], z, qdd, gam[k])
             Y[k, : 2 * nq], Y[k, 2 * nq :] = X[k], z
-        self.check_stability(t[:: max(1, t.size // 50)], Y[:: max(1, t.size // 50)], gam[:: max(1, t.size // 50)])
-        return t, Y, gam
+        return Y
 
     def __call__(self, t) -> dict[str, np.ndarray]:
         t, Y, gam = self.solve(t)

@@ -42,7 +42,7 @@ class Solution:
         if reference is not None:
             self._ref = dict(reference)
             self._ref["t"] = self.t
-            self._complete_reference()
+            self._ref_complete = False
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":
@@ -71,7 +71,10 @@ class Solution:
         """The flat (exact) solution at the same times, by name."""
         if self._ref is None:
             self._ref = exact_reference(self.problem)(self.t)
+            self._ref_complete = False
+        if not self._ref_complete:  # minimal coordinates of the reference: on first use only
             self._complete_reference()
+            self._ref_complete = True
         return self._ref
 
     def _complete_reference(self) -> None:

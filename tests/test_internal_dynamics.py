@@ -1,0 +1,70 @@
+"""Internal dynamics, a < n - a (seed Remark 6): the absorber crane.
+
+The index-1 form (13) keeps the absorber ``y`` differential; servodae's
+reference integrates it by Radau IIA on fine steps, from rest at ``t0``.
+It is checked against an independent ``solve_ivp`` integration of the internal
+ODE; the methods converge to it with their orders; unstable internal dynamics
+(negative damping: non-minimum phase) are refused naming the mode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import servodae
+from servodae.models.absorber import absorber_crane
+from servodae.reference import InternalDynamicsReference
+
+DTS = (0.04, 0.02, 0.01, 0.005)
+
+
+@pytest.fixture(scope="module")
+def crane():
+    return absorber_crane()
+
+
+def _slope(errs) -> float:
+    return float(np.polyfit(np.log(DTS[: len(errs)]), np.log(errs), 1)[0])
+
+
+def test_flat_form_keeps_the_absorber_differential(crane):
+    dae = servodae.flat_form(crane)
+    assert [s.name for s in dae.q] == ["y"] and dae.index == 1
+
+
+def test_reference_equals_an_independent_scipy_integration(crane):
+    t = np.linspace(0.0, 4.0, 11)
+    ours = InternalDynamicsReference(crane)(t)
+    other = InternalDynamicsReference(crane)
+    other.method, other.rtol, other.atol = "scipy", 1e-9, 1e-11
+    theirs = other(t)
+    for name in ("F_t", "M_w", "y", "y_dot", "s", "l"):
+        assert np.max(np.abs(ours[name] - theirs[name])) <= 1e-7 * (1 + np.max(np.abs(theirs[name]))), name
+
+
+def test_start_at_rest_and_given_internal_state(crane):
+    sol = servodae.solve(crane, "flat", dt=0.01)
+    assert sol["y"][0] == pytest.approx(0.0, abs=1e-14) and sol["y_dot"][0] == pytest.approx(0.0, abs=1e-14)
+    assert abs(sol["F_t"][0]) < 1e-9 and sol["M_w"][0] == pytest.approx(-98.1, abs=1e-9)
+    moved = servodae.solve(crane, "flat", dt=0.01, initial={"y": 0.01})
+    assert moved["y"][0] == pytest.approx(0.01) and abs(moved["F_t"][0]) > 1.0  # the spring pulls the trolley
+    with pytest.raises(servodae.ModelError, match="not internal states"):
+        InternalDynamicsReference(crane, {"s": 1.0}).rest_state()
+
+
+@pytest.mark.parametrize("method, order", [("be-index1", 1.0), ("be-redundant", 1.0), ("radau", 2.0)])
+def test_methods_converge_to_the_reference(crane, method, order):
+    errs = [servodae.solve(crane, method, dt=dt).errors()["F_t"] for dt in DTS]
+    assert _slope(errs) == pytest.approx(order, abs=0.25), errs
+
+
+def test_radau_on_the_index1_form_is_high_order(crane):
+    errs = [servodae.solve(crane, "radau-index1", dt=dt).errors()["F_t"] for dt in DTS[:3]]
+    assert _slope(errs) > 4.0, errs
+
+
+def test_non_minimum_phase_is_refused():
+    unstable = absorber_crane(c_a=-20.0)
+    with pytest.raises(servodae.ModelError, match=r"unstable \(non-minimum phase\): eigenvalue 2\+6j .*mode \(y: .*y_dot: 1\)"):
+        servodae.solve(unstable, "be-redundant", dt=0.01)

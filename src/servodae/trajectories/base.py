@@ -103,11 +103,13 @@ class Trajectory(abc.ABC):
       a rest order is what lets the path be held at its end value outside
       ``[t0, tf]``.
     * ``_evaluate(t, order)`` returns the exact derivatives 0..order, shape
-      ``(order+1, dim, len(t))``, for finite times inside ``[t0, tf]``; the
-      base class has already validated ``t`` and ``order``, absorbed
-      round-off at the ends and handles times outside.  Derivatives above
-      the degree are zero; at a breakpoint the right-hand piece is used.
-      No finite differences: the flat solution (13) uses the 4th derivative.
+      ``(order+1, dim, len(t))``, for finite times inside ``[t0, tf]`` and
+      any ``order >= 0``; the base class has already validated ``t`` and
+      ``order``, absorbed round-off at the ends and handles times outside.
+      Derivatives above the degree are zero; at a breakpoint the right-hand
+      piece is used.  No finite differences: a servo problem of relative
+      degree ``rho`` uses derivatives up to order ``rho`` (the flat solution
+      (13) of the cranes the 4th, a chain of ``n`` masses the ``2n``-th).
     * Optionally ``_smoothness_detail()``, where the continuity is lost (for
       the message of :meth:`require`), and a faster :meth:`jets` that returns
       the same numbers in the same layout (as :class:`PiecewisePolynomial`
@@ -141,7 +143,9 @@ class Trajectory(abc.ABC):
 
     def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
         """Derivatives 0..order in the solvers' layout, shape (N, (order+1)*dim):
-        ``out[n, j*dim + i]`` is the j-th derivative of component i at ``t[n]``."""
+        ``out[n, j*dim + i]`` is the j-th derivative of component i at ``t[n]``.
+        Any ``order >= 0``; the default 4 is the cranes' relative degree."""
+        order = _check_order(order)
         ev = self.evaluate(t, order)
         return np.ascontiguousarray(ev.reshape((order + 1) * self.dim, -1).T)
 
@@ -153,7 +157,8 @@ class Trajectory(abc.ABC):
         t : array_like, shape (N,) or scalar
             Times; a scalar is treated as ``N = 1``.
         order : int, optional
-            Highest derivative wanted (default 4).
+            Highest derivative wanted, any ``order >= 0`` (default 4, the
+            relative degree of the cranes' servo constraints).
 
         Returns
         -------
@@ -192,13 +197,14 @@ class Trajectory(abc.ABC):
         ):
             if not mask.any():
                 continue
-            if rest < max(order, 1):
+            needed = max(order, 1)
+            if rest < needed:
                 state = "moves" if rest == 0 else f"is at rest only up to order {rest}"
                 raise TrajectorySmoothnessError(
                     f"gamma is requested at t = {times[mask][0]:.6g} s, {word} = {end:.6g} s, "
-                    f"where the path {state} (rest up to order {max(order, 1)} needed), so it "
+                    f"where the path {state} (rest up to order {needed} needed), so it "
                     "cannot be held at its end value; evaluate inside [t0, tf] or use a path "
-                    "that starts and ends at rest (rest_to_rest, waypoint_path)"
+                    f"at rest to order {needed} at both ends: {_remedy(needed, at_rest=True)}"
                 )
             out[0][:, mask] = self._evaluate(np.array([end]), 0)[0]
         return out
@@ -212,27 +218,51 @@ class Trajectory(abc.ABC):
         """Where the smoothness is lost, for error messages (may be empty)."""
         return ""
 
-    def require(self, order: int, name: str = "the problem") -> None:
+    def require(self, order: int, name: str = "the problem", *, at_rest: bool = False) -> None:
         """Check that the path has continuous derivatives up to ``order``.
 
         Parameters
         ----------
         order : int
-            Derivatives needed, usually the relative degree of the servo
-            constraints (4 for the cranes of the seed).
+            Derivatives needed, usually the relative degree ``rho`` of the
+            servo constraints (4 for the cranes of the seed, ``2n`` for a
+            chain of ``n`` masses).
         name : str, optional
             Who needs them, for the message.
+        at_rest : bool, optional
+            Also require derivatives 1..order to vanish at ``t0`` and ``tf``
+            (``rest_start, rest_end >= order``): the system then starts and
+            ends in equilibrium and the path may be held outside ``[t0, tf]``.
 
         Raises
         ------
         TrajectorySmoothnessError
-            If ``smoothness < order``; the message names the order, the time
-            where continuity is lost (when known) and a remedy.
+            If ``smoothness < order`` (or, with ``at_rest``, a rest order is
+            below ``order``); the message names the order needed, the order
+            the path has, the time where it is lost (when known) and a path
+            that has it.
         """
         order = _check_order(order)
         if self.smoothness < order:
+            have = "discontinuous" if self.smoothness < 0 else f"only C^{self.smoothness}"
             raise TrajectorySmoothnessError(
-                f"reference is only C^{self.smoothness}{self._smoothness_detail()} but {name} "
-                f"needs derivatives up to order {order}; use a C^{order} path such as "
-                f"rest_to_rest(...) or waypoint_path(..., continuity={order})"
+                f"reference is {have}{self._smoothness_detail()} but {name} needs derivatives "
+                f"up to order {order}; use a C^{order} path: {_remedy(order)}"
             )
+        if not at_rest:
+            return
+        for rest, end, word in ((self.rest_start, self.t0, "t0"), (self.rest_end, self.tf, "tf")):
+            if rest < order:
+                size = np.abs(self.evaluate(end, rest + 1)[rest + 1, :, 0]).max()
+                raise TrajectorySmoothnessError(
+                    f"reference is at rest only up to order {rest} at {word} = {end:.6g} s (its "
+                    f"{_ordinal(rest + 1)} derivative is {size:.3g} there) but {name} needs rest up "
+                    f"to order {order} at both ends; use a path at rest to order {order}: "
+                    f"{_remedy(order, at_rest=True)}"
+                )
+
+
+def _remedy(order: int, at_rest: bool = False) -> str:
+    """The constructors that give a path of the order needed, for messages."""
+    paths = f"rest_to_rest(..., rest_order={order}) or waypoint_path(..., continuity={order})"
+    return paths if at_rest else f"{paths} (or from_samples(..., order_needed={order}) for sampled data)"

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DimensionError, ParameterError
-from .base import ANALYTIC, Trajectory, _as_grid, _ordinal
+from .base import ANALYTIC, Trajectory, _as_grid, _check_order, _ordinal
 
 if TYPE_CHECKING:
     from scipy.interpolate import BSpline
@@ -51,6 +51,15 @@ class PiecewisePolynomial(Trajectory):
         Strictly increasing times ``t_0 < ... < t_n``; ``t0 = t_0``, ``tf = t_n``.
     coefficients : array_like, shape (n, dim, degree+1)
         Polynomial coefficients per piece and component.
+    exact : bool, optional
+        True if the coefficients are correctly rounded values of exact ones
+        (the profiles of :mod:`.profiles`); then "equal" and "zero" are judged
+        against the round-off of the coefficients themselves.  Default False:
+        the coefficients may come from data (splines through samples), whose
+        round-off is amplified by ``degree!/(degree-j)!/width^j`` in the
+        j-th derivative.  That bound is far above the true derivatives of a
+        high-degree polynomial cut into narrow pieces, so it would report rest
+        orders that are not there.
 
     Attributes
     ----------
@@ -72,7 +81,7 @@ class PiecewisePolynomial(Trajectory):
     (0, array([2.]))
     """
 
-    def __init__(self, breakpoints: ArrayLike, coefficients: ArrayLike) -> None:
+    def __init__(self, breakpoints: ArrayLike, coefficients: ArrayLike, *, exact: bool = False) -> None:
         breaks = _as_grid(breakpoints, "breakpoints", minimum=2)
         coefs = np.asarray(coefficients, dtype=float)
         n = breaks.size - 1
@@ -84,6 +93,7 @@ class PiecewisePolynomial(Trajectory):
         if not np.all(np.isfinite(coefs)):
             raise ParameterError("coefficients contain NaN or inf; pass finite coefficients")
         self._breaks = breaks
+        self._exact = bool(exact)
         self.t0, self.tf = float(breaks[0]), float(breaks[-1])
         self.dim = coefs.shape[1]
         self.degree = coefs.shape[2] - 1
@@ -97,16 +107,21 @@ class PiecewisePolynomial(Trajectory):
     def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
         """As :meth:`Trajectory.jets`; inside ``[t0, tf]`` a compiled Horner
         loop writes the solvers' layout directly (the reference jets were the
-        largest cost of the flat reference on long grids)."""
+        largest cost of the flat reference on long grids).  Any ``order``:
+        the columns of derivatives above :attr:`degree` are exact zeros."""
+        order = _check_order(order)
         times = np.atleast_1d(np.asarray(t, dtype=float))
-        if times.ndim != 1 or order < 0 or times.size == 0 or not (times.min() >= self.t0 and times.max() <= self.tf):
+        if times.ndim != 1 or times.size == 0 or not (times.min() >= self.t0 and times.max() <= self.tf):
             return super().jets(t, order)
         if getattr(self, "_packed", None) is None:
+            # packed[k, p, j*dim + i]: coefficient of x**p in the j-th derivative of
+            # component i on piece k, so that one power p updates all derivatives
+            # with one contiguous (vectorizable) loop.
             deg = self.degree
-            packed = np.zeros((deg + 1, self._breaks.size - 1, self.dim, deg + 1))
+            packed = np.zeros((self._breaks.size - 1, deg + 1, deg + 1, self.dim))
             for j, c in enumerate(self._derivs):
-                packed[j, :, :, : c.shape[-1]] = c
-            self._packed = packed
+                packed[:, : c.shape[-1], j, :] = c.transpose(0, 2, 1)
+            self._packed = packed.reshape(self._breaks.size - 1, deg + 1, (deg + 1) * self.dim)
         out = np.zeros((times.size, (order + 1) * self.dim))
         _pp_kernel()(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
         return out
@@ -129,7 +144,14 @@ class PiecewisePolynomial(Trajectory):
         left = breaks[:-1]
         coefs = [spline(left, nu=j) / math.factorial(j) for j in range(k + 1)]
         coefs = np.stack([c.reshape(left.size, -1) for c in coefs], axis=-1)
-        return cls(breaks, coefs)
+        path = cls(breaks, coefs)
+        # A spline of degree k is C^(k - multiplicity) at a knot; more measured
+        # continuity is a jump below the tolerance (a fit of smooth data), not
+        # derivatives that may be used.
+        inner = spline.t[k + 1 : spline.t.size - k - 1]
+        if inner.size:
+            path._cap_smoothness(k - int(np.unique(inner, return_counts=True)[1].max()))
+        return path
 
     @property
     def breakpoints(self) -> NDArray[np.float64]:
@@ -201,11 +223,16 @@ class PiecewisePolynomial(Trajectory):
         # The floor is taken on the largest component: a component whose
         # coefficients are round-off of the others (a displacement of 1e-311 m
         # beside metres) must not be judged on its own, subnormal, scale.
-        tolerance = [
-            _RTOL_CONTINUITY * self._term_scale(j, pieces, widths)
-            + _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), widths[:, None], self.degree, j)
-            for j in range(self.degree + 1)
-        ]
+        # Exact coefficients carry only their own rounding: the floor is the
+        # round-off of the largest component's terms on the same piece.
+        tolerance = []
+        for j in range(self.degree + 1):
+            scale = self._term_scale(j, pieces, widths)
+            if self._exact:
+                floor = 1e3 * np.finfo(float).eps * scale.max(axis=1, keepdims=True)
+            else:
+                floor = _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), widths[:, None], self.degree, j)
+            tolerance.append(_RTOL_CONTINUITY * scale + floor)
         self.smoothness, self._jump = ANALYTIC, None
         for j in range(self.degree + 1):
             gap = np.abs(
@@ -227,6 +254,19 @@ class PiecewisePolynomial(Trajectory):
         self.rest_start = rest(0, 0.0)
         self.rest_end = rest(n - 1, float(widths[-1]))
 
+    def _cap_smoothness(self, order: int) -> None:
+        """Lower a measured smoothness that the construction does not support to
+        ``order``, locating the largest jump of the next derivative."""
+        if self.smoothness <= order or self._breaks.size < 3:
+            return
+        n = self._breaks.size - 1
+        j = order + 1
+        gap = np.abs(
+            self._horner(j, np.arange(n - 1), np.diff(self._breaks)[:-1])
+            - self._horner(j, np.arange(1, n), np.zeros(n - 1))
+        ).max(axis=1)
+        self.smoothness, self._jump = order, (float(self._breaks[1 + int(np.argmax(gap))]), j)
+
     def _smoothness_detail(self) -> str:
         if self._jump is None:
             return ""
@@ -247,7 +287,7 @@ _prange = range  # numba.prange once the kernel is compiled
 
 def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel
     last = breaks.size - 2
-    deg = packed.shape[-1] - 1
+    deg = packed.shape[1] - 1
     for n in _prange(t.size):
         k = np.searchsorted(breaks, t[n], side="right") - 1
         if k < 0:
@@ -255,12 +295,14 @@ def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel
         if k > last:
             k = last
         x = t[n] - breaks[k]
-        for j in range(order + 1):
-            for i in range(dim):
-                acc = 0.0
-                for p in range(deg - j, -1, -1):
-                    acc = acc * x + packed[j, k, i, p]
-                out[n, j * dim + i] = acc
+        row = out[n]
+        # Horner for all derivatives at once: the j-th, of degree deg - j, enters
+        # at p = deg - j (row starts at zero).  Independent chains side by side
+        # instead of one latency-bound chain per derivative.
+        for p in range(deg, -1, -1):
+            coef = packed[k, p]
+            for m in range((min(order, deg - p) + 1) * dim):
+                row[m] = row[m] * x + coef[m]
 
 
 def _pp_kernel():

@@ -1,19 +1,171 @@
-"""Rest-to-rest maneuvers ``gamma = g0 + (gf - g0) s(t)`` of the seed paper:
-the degree-9 profile of eqs. (28)-(29) (Sect. 6.4) and the three-phase
-profile of Sect. 7.4, as corrected in the errata of the seed's transcription."""
+"""Rest-to-rest maneuvers ``gamma = g0 + (gf - g0) s(t)`` of the seed paper,
+for any order of rest.
+
+Profiles ``s`` from 0 to 1, built in exact rational arithmetic and rounded
+once, coefficient by coefficient:
+
+================================  =========================  ===============  ==========
+profile                           ``s`` on ``[t0, tf]``      smoothness       rest order
+================================  =========================  ===============  ==========
+:func:`smoothstep_profile` (k)    degree ``2k + 1``          analytic         k
+:func:`poly9_profile`             the k = 4 member, (29)     analytic         4
+:func:`three_phase_profile` (k)   accelerate, cruise, stop   C^k              k
+================================  =========================  ===============  ==========
+
+A problem whose servo constraints have relative degree ``rho`` (4 for the
+cranes of the seed, ``2n`` for a chain of ``n`` masses) needs ``gamma`` up to
+order ``rho``, and starts and ends in equilibrium only if derivatives 1..rho
+vanish at both ends: use ``rest_to_rest(..., rest_order=rho)``.
+
+Why pieces: the monomial form of a smoothstep of high degree cancels badly
+(the terms of ``S_12`` sum to 1.5e10 for a value of 1), so the profiles of an
+explicit rest order are cut at Chebyshev-spaced times, and each piece holds
+the exact Taylor coefficients of the same polynomial at its left end.  Horner's
+terms then stay within a factor 40 of each derivative's peak for k <= 16
+(tests measure this), so every derivative is accurate to about 1e-14 of its
+peak.  The seed's own profiles (``rest_order=None``) stay one polynomial per
+phase, as printed: for them the factor is 6500 (poly9) and 700 (three-phase).
+"""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from fractions import Fraction
+from math import comb, cos, gcd, pi
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
-from .base import _as_vector, _check_interval
+from .base import _as_vector, _check_interval, _check_order
 from .polynomial import PiecewisePolynomial
 
-__all__ = ["poly9_profile", "rest_to_rest", "three_phase_profile"]
+__all__ = ["poly9_profile", "rest_to_rest", "smoothstep_profile", "three_phase_profile"]
 
-_POLY9 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0])
+
+def _smoothstep_coefficients(k: int) -> tuple[int, ...]:
+    """Integer coefficients of ``S_k``, ascending powers of tau, length ``2k + 2``.
+
+    ``S_k(tau) = sum_{j=0}^{k} binom(-k-1, j) binom(2k+1, k-j) tau^(k+1+j)``,
+    ``binom(-k-1, j) = (-1)^j binom(k+j, j)``: the polynomial of degree
+    ``2k + 1`` with ``S_k(0) = 0``, ``S_k(1) = 1`` and derivatives 1..k zero at
+    both ends.  ``S_4`` is seed eq. (29).
+    """
+    coefs = [0] * (2 * k + 2)
+    for j in range(k + 1):
+        coefs[k + 1 + j] = (-1) ** j * comb(k + j, j) * comb(2 * k + 1, k - j)
+    return tuple(coefs)
+
+
+# One phase of a profile: s(t) = poly((t - origin) / scale) for start <= t < end,
+# cut into `pieces` Chebyshev-spaced pieces; all numbers but the times exact.
+_Phase = tuple[Sequence[Fraction], Fraction, Fraction, float, float, int]
+
+
+def _taylor_at(poly: Sequence[Fraction], origin: Fraction, scale: Fraction, at: float) -> list[float]:
+    """Coefficients of ``t -> poly((t - origin)/scale)`` in powers of ``t - at``,
+    exact and then correctly rounded.
+
+    In integers: with ``u_at = N/D``, ``poly = sum a_i u^i / E`` and ``u = u_at + z/D``,
+    ``E D^n poly = sum_i a_i D^(n-i) (N + z)^i``, shifted by repeated synthetic
+    division; the coefficient of ``(t - at)^p`` is then
+    ``q_p / (E D^(n-p) scale^p)``.  Python's int division rounds correctly.
+    """
+    u_at = (Fraction(at) - origin) / scale
+    big_n, big_d = u_at.numerator, u_at.denominator
+    common = 1
+    for c in poly:
+        common = common * c.denominator // gcd(common, c.denominator)
+    n = len(poly) - 1
+    q = [int(c * common) * big_d ** (n - i) for i, c in enumerate(poly)]
+    for i in range(n):
+        for j in range(n - 1, i - 1, -1):
+            q[j] += big_n * q[j + 1]
+    num, den = scale.numerator, scale.denominator
+    return [q[p] * den**p / (common * big_d ** (n - p) * num**p) for p in range(n + 1)]
+
+
+def _exact_profile(phases: Sequence[_Phase]) -> PiecewisePolynomial:
+    """The piecewise polynomial of the phases, with every piece's coefficients
+    taken exactly at its own floating-point breakpoint (so pieces join to
+    round-off, whatever t0 and the rounding of the breakpoints)."""
+    breaks: list[float] = []
+    rows: list[list[float]] = []
+    for poly, origin, scale, start, end, pieces in phases:
+        for i in range(pieces):
+            b = start + (end - start) * (1.0 - cos(pi * i / pieces)) / 2.0
+            # a piece narrower than the spacing of floats near b disappears
+            if (not breaks or b > breaks[-1]) and b < end:
+                try:
+                    rows.append(_taylor_at(poly, origin, scale, b))
+                except OverflowError:
+                    raise ParameterError(
+                        f"a maneuver of {float(end - start):g} s is too short (or long) for the "
+                        f"derivatives of a degree-{len(poly) - 1} profile in floating point; "
+                        "rescale time or lower the rest order"
+                    ) from None
+                breaks.append(b)
+    breaks.append(phases[-1][4])
+    degree = max(len(r) for r in rows)
+    coefs = np.array([r + [0.0] * (degree - len(r)) for r in rows])
+    return PiecewisePolynomial(breaks, coefs[:, None, :], exact=True)
+
+
+def _check_pieces(pieces: int) -> int:
+    pieces = _check_order(pieces, "pieces")
+    if pieces < 1:
+        raise ParameterError("pieces must be at least 1")
+    return pieces
+
+
+def smoothstep_profile(
+    k: int, t0: float = 0.0, tf: float = 1.0, pieces: int | None = None
+) -> PiecewisePolynomial:
+    """Rest-to-rest profile ``s = S_k(tau)`` of degree ``2k + 1``, at rest to order k.
+
+    ``S_k`` is the polynomial of degree ``2k + 1`` with ``S_k(0) = 0``,
+    ``S_k(1) = 1`` and derivatives 1..k zero at both ends, ``tau = (t - t0)/(tf - t0)``:
+
+    .. math::
+
+        S_k(\\tau) = \\sum_{j=0}^{k} \\binom{-k-1}{j} \\binom{2k+1}{k-j} \\tau^{k+1+j}
+                   = \\frac{(2k+1)!}{k!^2} \\int_0^\\tau v^k (1 - v)^k \\, dv.
+
+    ``k = 1`` is ``3 tau^2 - 2 tau^3``; ``k = 4`` is seed eq. (29).
+
+    Parameters
+    ----------
+    k : int
+        Order of rest, ``k >= 0`` (``k = 0`` is the ramp ``s = tau``).
+    t0, tf : float
+        Start and end time, ``t0 < tf``.
+    pieces : int, optional
+        Number of Chebyshev-spaced pieces holding the same polynomial (default
+        ``max(k, 1)``, which keeps the round-off of every derivative near
+        1e-14 of its peak); 1 gives the single monomial form, whose round-off
+        grows like ``9^k`` (already 1e-12 at k = 4).
+
+    Returns
+    -------
+    PiecewisePolynomial
+        ``dim = 1``, degree ``2k + 1``, ``smoothness = ANALYTIC``,
+        ``rest_start = rest_end = k``.  Derivatives above ``2k + 1`` are 0.
+
+    References
+    ----------
+    Seed paper, eq. (29) (the case k = 4).
+
+    Examples
+    --------
+    >>> s = smoothstep_profile(6, 0.0, 2.0)
+    >>> s.degree, s.rest_start, s.rest_end, float(s(1.0)[0])
+    (13, 6, 6, 0.5)
+    """
+    k = _check_order(k, "k")
+    t0, tf = _check_interval(t0, tf)
+    pieces = max(k, 1) if pieces is None else _check_pieces(pieces)
+    coefs = [Fraction(c) for c in _smoothstep_coefficients(k)]
+    return _exact_profile([(coefs, Fraction(t0), Fraction(tf) - Fraction(t0), t0, tf, pieces)])
 
 
 def poly9_profile(t0: float = 0.0, tf: float = 1.0) -> PiecewisePolynomial:
@@ -22,7 +174,8 @@ def poly9_profile(t0: float = 0.0, tf: float = 1.0) -> PiecewisePolynomial:
     ``s = 70 tau^9 - 315 tau^8 + 540 tau^7 - 420 tau^6 + 126 tau^5`` with
     ``tau = (t - t0) / (tf - t0)`` (the seed prints ``t / (tf - t0)``, which
     is the same for its ``t0 = 0``).  ``s(t0) = 0``, ``s(tf) = 1`` and
-    derivatives 1..4 vanish at both ends.
+    derivatives 1..4 vanish at both ends.  It is ``smoothstep_profile(4, t0,
+    tf, pieces=1)``: one polynomial, as printed.
 
     Parameters
     ----------
@@ -39,27 +192,39 @@ def poly9_profile(t0: float = 0.0, tf: float = 1.0) -> PiecewisePolynomial:
     ----------
     Seed paper, eq. (29).
     """
-    t0, tf = _check_interval(t0, tf)
-    coefs = _POLY9 / (tf - t0) ** np.arange(_POLY9.size)
-    return PiecewisePolynomial([t0, tf], coefs[None, None, :])
+    return smoothstep_profile(4, t0, tf, pieces=1)
+
+
+def _three_phase_acceleration(k: int) -> list[Fraction]:
+    """``P(x) = int_0^x S_{k-1}``, ascending powers: the acceleration phase in units
+    of ``tau0`` and the cruise speed (degree ``2k``)."""
+    return [Fraction(0)] + [Fraction(c, p + 1) for p, c in enumerate(_smoothstep_coefficients(k - 1))]
 
 
 def three_phase_profile(
-    t0: float = 0.0, tf: float = 20.0, tau0: float | None = None
+    t0: float = 0.0,
+    tf: float = 20.0,
+    tau0: float | None = None,
+    rest_order: int | None = None,
+    pieces: int | None = None,
 ) -> PiecewisePolynomial:
-    """Three-phase profile s(t) of seed Sect. 7.4, as corrected in the errata.
+    """Three-phase profile s(t) of seed Sect. 7.4, as corrected in the errata,
+    and its versions of any order of rest.
 
-    With ``T = tf - t0`` and local time ``t' = t - t0``:
+    With ``T = tf - t0``, local time ``t' = t - t0``, cruise speed
+    ``v = 1/(T - tau0)`` and ``k = rest_order``:
 
-    * acceleration, ``0 <= t' < tau0``:
+    * acceleration, ``0 <= t' < tau0``: the speed rises as a smoothstep,
+      ``s_I' = v S_{k-1}(t'/tau0)``, so ``s_I = v tau0 P(t'/tau0)`` with
+      ``P = int_0 S_{k-1}`` of degree ``2k``; for k = 4
       ``s_I = (-5 t'^8/(2 tau0^7) + 10 t'^7/tau0^6 - 14 t'^6/tau0^5 + 7 t'^5/tau0^4) / (T - tau0)``;
-    * constant speed ``1/(T - tau0)``, ``tau0 <= t' < T - tau0``:
-      ``s_II = (t' - tau0/2) / (T - tau0)``;
+    * constant speed, ``tau0 <= t' < T - tau0``: ``s_II = v (t' - tau0/2)``;
     * deceleration, ``T - tau0 <= t' <= T``: ``s_III = 1 - s_I(T - t')``.
 
     The printed seed formulas (halved t'^6 and t'^5 terms, ``1 + ...`` in
-    s_III) are not even continuous; the corrected ones are C^4 at both phase
-    boundaries (the 5th derivative jumps), which :attr:`smoothness` confirms.
+    s_III) are not even continuous; the corrected ones are C^k at both phase
+    boundaries (the (k+1)-th derivative jumps), which :attr:`smoothness`
+    confirms.
 
     Parameters
     ----------
@@ -69,12 +234,21 @@ def three_phase_profile(
         Length of the acceleration (and deceleration) phase,
         ``0 < tau0 <= (tf - t0)/2``; default ``(tf - t0)/4`` (5 s in the seed).
         ``tau0 = (tf - t0)/2`` drops the constant-speed phase.
+    rest_order : int, optional
+        ``k >= 1``.  Default: the seed's profile, k = 4 with one polynomial per
+        phase.  Given (also 4), each acceleration phase is cut into
+        ``max(k - 1, 1)`` Chebyshev-spaced pieces of the same polynomial to
+        keep round-off near 1e-14 of each derivative's peak (see the module
+        docstring).
+    pieces : int, optional
+        Override that number of pieces per acceleration phase.
 
     Returns
     -------
     PiecewisePolynomial
-        ``dim = 1``, degree 8, three pieces (two if ``2 tau0 = tf - t0``),
-        ``smoothness = 4`` (5 if ``2 tau0 = tf - t0``), rest order 4 at both ends.
+        ``dim = 1``, degree ``2k``; ``smoothness = k`` (``k + 1`` if
+        ``2 tau0 = tf - t0``), rest order ``k`` at both ends.  The seed's:
+        three pieces (two without cruise).
 
     References
     ----------
@@ -88,22 +262,33 @@ def three_phase_profile(
             f"tau0 = {tau0} s must satisfy 0 < tau0 <= (tf - t0)/2 = {span / 2:g} s, "
             "so that acceleration and deceleration fit into the maneuver"
         )
-    cruise = span - tau0
-    accel = np.zeros(9)
-    accel[5:] = np.array([7 / tau0**4, -14 / tau0**5, 10 / tau0**6, -5 / (2 * tau0**7)]) / cruise
-    pieces = [accel]
-    breaks = [t0, t0 + tau0]
+    if rest_order is None:
+        k, default_pieces = 4, 1
+    else:
+        k = _check_order(rest_order, "rest_order")
+        if k < 1:
+            raise ParameterError("rest_order must be at least 1 for a path that is at rest at its ends")
+        default_pieces = max(k - 1, 1)
+    pieces = default_pieces if pieces is None else _check_pieces(pieces)
+    t0e, tfe, tau0e = Fraction(t0), Fraction(tf), Fraction(tau0)
+    speed = 1 / (tfe - t0e - tau0e)
+    accel = [speed * tau0e * c for c in _three_phase_acceleration(k)]
+    # s_III(t) = 1 - s_I(tf - t): the same polynomial in u = (t - tf) / (-tau0).
+    decel = [1 - accel[0]] + [-c for c in accel[1:]]
+    cruise = [-speed * tau0e / 2, speed]  # in t - t0
+    # Phase limits as the seed's code would compute them; the polynomials are
+    # exact, so a rounded limit shifts nothing but the switch (by an ulp).
+    t1, t2 = t0 + tau0, tf - tau0
+    phases: list[_Phase] = [(accel, t0e, tau0e, t0, t1, pieces)]
     if 2 * tau0 < span:
-        pieces.append(np.pad([tau0 / (2 * cruise), 1 / cruise], (0, 7)))
-        breaks.append(tf - tau0)
-    # s_III(x) = 1 - s_I(w - x) in the local time x of the last piece.  Reflecting
-    # about its floating-point width w (not tau0) makes gamma rest exactly at t = tf.
-    width = tf - breaks[-1]
-    decel = -np.polynomial.Polynomial(accel)(np.polynomial.Polynomial([width, -1.0])).coef
-    decel[0] += 1.0
-    pieces.append(np.pad(decel, (0, 9 - decel.size)))
-    breaks.append(tf)
-    return PiecewisePolynomial(breaks, np.array(pieces)[:, None, :])
+        phases.append((cruise, t0e, Fraction(1), t1, t2, 1))
+    else:
+        t2 = t1
+    phases.append((decel, tfe, -tau0e, t2, tf, pieces))
+    return _exact_profile(phases)
+
+
+_PROFILES = ("poly9", "smoothstep", "three_phase")
 
 
 def rest_to_rest(
@@ -113,8 +298,14 @@ def rest_to_rest(
     tf: float,
     profile: str = "poly9",
     tau0: float | None = None,
+    rest_order: int | None = None,
 ) -> PiecewisePolynomial:
     """Straight-line rest-to-rest maneuver ``gamma = g0 + (gf - g0) s(t)``, seed eq. (28).
+
+    Derivatives 1..k of gamma vanish at both ends (k = ``rest_order``), so a
+    problem whose servo constraints have relative degree ``rho`` starts and
+    ends in equilibrium when ``k >= rho``: ``rest_order=4`` for the cranes of
+    the seed, ``2n`` for a chain of ``n`` masses.
 
     Parameters
     ----------
@@ -122,27 +313,33 @@ def rest_to_rest(
         ``g0 = gamma(t0)`` and ``gf = gamma(tf)``; a scalar means ``dim = 1``.
     t0, tf : float
         Start and end time, ``t0 < tf``.
-    profile : {"poly9", "three_phase"}, optional
-        ``"poly9"``: the degree-9 polynomial of eq. (29) (analytic on
-        ``[t0, tf]``); ``"three_phase"``: accelerate, cruise, decelerate as in
-        Sect. 7.4 (C^4, constant speed in the middle phase).  Both are at rest
-        to order 4 at the ends; see :func:`poly9_profile`,
-        :func:`three_phase_profile`.
+    profile : {"poly9", "smoothstep", "three_phase"}, optional
+        ``"poly9"`` (default) or its synonym ``"smoothstep"``: the polynomial
+        of degree ``2k + 1`` (:func:`smoothstep_profile`; for k = 4 seed eq.
+        (29), :func:`poly9_profile`), analytic on ``[t0, tf]``.
+        ``"three_phase"``: accelerate, cruise, decelerate as in Sect. 7.4
+        (:func:`three_phase_profile`), C^k with constant speed in the middle.
     tau0 : float, optional
         Acceleration-phase length for ``"three_phase"`` (default ``(tf - t0)/4``).
+    rest_order : int, optional
+        ``k >= 1``.  Default: the seed's profiles exactly as printed (k = 4,
+        one polynomial per phase).  Given, the profile of that order, cut into
+        pieces for round-off (for k = 4 equal to the seed's to about 1e-14).
 
     Returns
     -------
     PiecewisePolynomial
-        Path of dimension ``dim``; held at its end values outside ``[t0, tf]``.
+        Path of dimension ``dim``, ``rest_start = rest_end >= k``; held at its
+        end values outside ``[t0, tf]`` up to derivative order k.
 
     Raises
     ------
     DimensionError
         If ``start`` and ``end`` are not vectors of the same shape.
     ParameterError
-        If ``tf <= t0``, a value is not finite, ``profile`` is unknown, or
-        ``tau0`` is out of range or given for ``"poly9"``.
+        If ``tf <= t0``, a value is not finite, ``profile`` is unknown,
+        ``rest_order < 1``, or ``tau0`` is out of range or given for a
+        polynomial profile.
 
     References
     ----------
@@ -153,17 +350,32 @@ def rest_to_rest(
     >>> gamma = rest_to_rest([5, 0, -5], [-2, 2, -2], 0.0, 20.0, "three_phase")
     >>> gamma.evaluate(10.0, order=1)[1, :, 0] * 15
     array([-7.,  2.,  3.])
+
+    A 4-mass chain (relative degree 8) needs rest to order 8:
+
+    >>> gamma = rest_to_rest([0.0], [1.0], 0.0, 5.0, rest_order=8)
+    >>> gamma.rest_start, gamma.rest_end, gamma.jets([2.5], order=8).shape
+    (8, 8, (1, 9))
     """
     g0 = _as_vector(start, "start")
     gf = _as_vector(end, "end", dim=g0.size)
-    if profile == "poly9":
-        if tau0 is not None:
-            raise ParameterError("tau0 applies only to profile='three_phase'; drop it for 'poly9'")
+    if profile not in _PROFILES:
+        raise ParameterError(f"profile must be one of {', '.join(map(repr, _PROFILES))}, got {profile!r}")
+    if rest_order is not None:
+        rest_order = _check_order(rest_order, "rest_order")
+        if rest_order < 1:
+            raise ParameterError(
+                "rest_order must be at least 1 for a rest-to-rest maneuver "
+                "(use the relative degree of the servo constraints)"
+            )
+    if profile == "three_phase":
+        s = three_phase_profile(t0, tf, tau0, rest_order)
+    elif tau0 is not None:
+        raise ParameterError(f"tau0 applies only to profile='three_phase'; drop it for {profile!r}")
+    elif rest_order is None:
         s = poly9_profile(t0, tf)
-    elif profile == "three_phase":
-        s = three_phase_profile(t0, tf, tau0)
     else:
-        raise ParameterError(f"profile must be 'poly9' or 'three_phase', got {profile!r}")
+        s = smoothstep_profile(rest_order, t0, tf)
     coefs = s.coefficients * (gf - g0)[None, :, None]
     coefs[:, :, 0] += g0
-    return PiecewisePolynomial(s.breakpoints, coefs)
+    return PiecewisePolynomial(s.breakpoints, coefs, exact=True)

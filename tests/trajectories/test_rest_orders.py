@@ -352,3 +352,28 @@ def test_sampled_paths_do_not_claim_more_than_their_spline_degree():
     with pytest.raises(TrajectorySmoothnessError, match=r"only C\^4 \(its 5th derivative jumps at t = .* order 8"):
         path.require(8, "a 4-mass chain")
     assert waypoint_path([0.0, 1.0, 2.0], [0.0, 1.0, 0.0], continuity=6).smoothness == 12
+
+
+@pytest.mark.parametrize("continuity", [6, 8, 12])
+def test_waypoint_path_of_high_continuity_keeps_its_derivatives(continuity):
+    # Two waypoints: the smoothstep of degree 2c + 1, here beside a coordinate offset of -4.
+    g0, gf = [0.0, -4.0], [5.0, -1.0]
+    path = waypoint_path([0.0, 3.0], [g0, gf], continuity=continuity)
+    exact = rest_to_rest(g0, gf, 0.0, 3.0, rest_order=continuity)
+    t = np.linspace(0.0, 3.0, 301)
+    order = 2 * continuity + 1
+    top = peaks(exact, order)
+    err = np.abs(path.evaluate(t, order) - exact.evaluate(t, order)).max(axis=2)
+    # limited by the collocation solve of scipy (measured 3e-14, 1e-13, 1e-11 of the peaks)
+    assert np.all(err <= {6: 1e-12, 8: 1e-12, 12: 1e-10}[continuity] * top)
+    assert (path.rest_start, path.rest_end) == (continuity, continuity)
+    # Four waypoints: C^(2c) at the waypoints (the spline's knots), not more.
+    times, points = np.array([0.0, 1.0, 2.5, 4.0]), np.array([[0.0, 1.0], [2.0, 0.5], [1.0, -1.0], [4.0, 4.0]])
+    path = waypoint_path(times, points, continuity=continuity)
+    np.testing.assert_allclose(path(times).T, points, rtol=0, atol=1e-12)
+    assert (path.smoothness, path.rest_start, path.rest_end) == (2 * continuity, continuity, continuity)
+    top = peaks(path, 2 * continuity + 1)
+    for t_k in times[1:-1]:
+        left, right = one_sided(path, t_k, 2 * continuity + 1)
+        assert np.all(np.abs(left - right)[: 2 * continuity + 1] <= 1e-9 * top[: 2 * continuity + 1])
+        assert np.any(np.abs(left - right)[2 * continuity + 1] > 1e-3 * top[2 * continuity + 1])

@@ -38,6 +38,15 @@ def _roundoff_floor(
     return 1e3 * np.finfo(float).eps * falling * np.asarray(magnitude) / np.asarray(width) ** j
 
 
+def _chebyshev_cuts(start: float, end: float, pieces: int) -> NDArray[np.float64]:
+    """Left ends of ``pieces`` pieces of ``[start, end]``, Chebyshev-spaced (dense
+    at both ends), strictly increasing; pieces narrower than the float spacing vanish."""
+    cuts = start + (end - start) * (1.0 - np.cos(np.pi * np.arange(pieces) / pieces)) / 2.0
+    keep = np.r_[True, np.diff(cuts) > 0] & (cuts < end)
+    keep[0] = True
+    return cuts[keep]
+
+
 class PiecewisePolynomial(Trajectory):
     """Piecewise polynomial path with exact derivatives and measured smoothness.
 
@@ -82,6 +91,13 @@ class PiecewisePolynomial(Trajectory):
     """
 
     def __init__(self, breakpoints: ArrayLike, coefficients: ArrayLike, *, exact: bool = False) -> None:
+        self._init(breakpoints, coefficients, exact, resolution=None)
+
+    def _init(
+        self, breakpoints: ArrayLike, coefficients: ArrayLike, exact: bool, resolution: NDArray[np.float64] | None
+    ) -> None:
+        """``__init__``; ``resolution`` (shape (n,)) is the width of the data
+        interval behind each piece, for the round-off floor (default: the piece)."""
         breaks = _as_grid(breakpoints, "breakpoints", minimum=2)
         coefs = np.asarray(coefficients, dtype=float)
         n = breaks.size - 1
@@ -94,6 +110,7 @@ class PiecewisePolynomial(Trajectory):
             raise ParameterError("coefficients contain NaN or inf; pass finite coefficients")
         self._breaks = breaks
         self._exact = bool(exact)
+        self._resolution = resolution
         self.t0, self.tf = float(breaks[0]), float(breaks[-1])
         self.dim = coefs.shape[1]
         self.degree = coefs.shape[2] - 1
@@ -102,7 +119,7 @@ class PiecewisePolynomial(Trajectory):
         for _ in range(self.degree):
             prev = self._derivs[-1]
             self._derivs.append(prev[..., 1:] * np.arange(1, prev.shape[-1]))
-        self._measure_smoothness()
+        self._measure_smoothness(np.diff(breaks) if resolution is None else resolution)
 
     def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
         """As :meth:`Trajectory.jets`; inside ``[t0, tf]`` a compiled Horner
@@ -127,7 +144,7 @@ class PiecewisePolynomial(Trajectory):
         return out
 
     @classmethod
-    def from_bspline(cls, spline: BSpline) -> PiecewisePolynomial:
+    def from_bspline(cls, spline: BSpline, pieces: int = 1) -> PiecewisePolynomial:
         """Convert a (vector-valued) :class:`scipy.interpolate.BSpline`.
 
         Taylor coefficients are taken at the left end of every knot interval
@@ -138,13 +155,21 @@ class PiecewisePolynomial(Trajectory):
         ----------
         spline : BSpline
             Spline with coefficients of shape (n, dim) or (n,).
+        pieces : int, optional
+            Cut every knot interval into this many Chebyshev-spaced pieces
+            (Taylor coefficients from the spline at each cut), which keeps the
+            monomial form of a high degree accurate (see :mod:`.profiles`).
         """
         k = spline.k
-        breaks = np.unique(spline.t[k : spline.t.size - k])
-        left = breaks[:-1]
+        knots = np.unique(spline.t[k : spline.t.size - k])
+        cuts = [_chebyshev_cuts(a, b, pieces) for a, b in zip(knots[:-1], knots[1:])]
+        left = np.concatenate(cuts)
+        breaks = np.append(left, knots[-1])
+        resolution = np.repeat(np.diff(knots), [c.size for c in cuts])
         coefs = [spline(left, nu=j) / math.factorial(j) for j in range(k + 1)]
         coefs = np.stack([c.reshape(left.size, -1) for c in coefs], axis=-1)
-        path = cls(breaks, coefs)
+        path = cls.__new__(cls)
+        path._init(breaks, coefs, exact=False, resolution=resolution)
         # A spline of degree k is C^(k - multiplicity) at a knot; more measured
         # continuity is a jump below the tolerance (a fit of smooth data), not
         # derivatives that may be used.
@@ -210,7 +235,7 @@ class PiecewisePolynomial(Trajectory):
                     out[j][:, sel] = r
         return out
 
-    def _measure_smoothness(self) -> None:
+    def _measure_smoothness(self, resolution: NDArray[np.float64]) -> None:
         """Set smoothness (with the first jump) and the rest orders at both ends."""
         n = self._breaks.size - 1
         widths = np.diff(self._breaks)
@@ -231,7 +256,7 @@ class PiecewisePolynomial(Trajectory):
             if self._exact:
                 floor = 1e3 * np.finfo(float).eps * scale.max(axis=1, keepdims=True)
             else:
-                floor = _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), widths[:, None], self.degree, j)
+                floor = _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), resolution[:, None], self.degree, j)
             tolerance.append(_RTOL_CONTINUITY * scale + floor)
         self.smoothness, self._jump = ANALYTIC, None
         for j in range(self.degree + 1):
@@ -253,6 +278,16 @@ class PiecewisePolynomial(Trajectory):
 
         self.rest_start = rest(0, 0.0)
         self.rest_end = rest(n - 1, float(widths[-1]))
+
+    def _shifted(self, offset: NDArray[np.float64]) -> PiecewisePolynomial:
+        """``self + offset`` (shape (dim,)), judged with the same round-off floor."""
+        coefs = self.coefficients
+        coefs[:, :, 0] += offset
+        path = type(self).__new__(type(self))
+        path._init(self._breaks, coefs, self._exact, self._resolution)
+        if path.smoothness > self.smoothness:  # keep a cap of from_bspline
+            path.smoothness, path._jump = self.smoothness, self._jump
+        return path
 
     def _cap_smoothness(self, order: int) -> None:
         """Lower a measured smoothness that the construction does not support to

@@ -31,14 +31,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from fractions import Fraction
-from math import comb, cos, gcd, pi
+from math import comb, gcd
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .base import _as_vector, _check_interval, _check_order
-from .polynomial import PiecewisePolynomial
+from .polynomial import PiecewisePolynomial, _chebyshev_cuts
 
 __all__ = ["poly9_profile", "rest_to_rest", "smoothstep_profile", "three_phase_profile"]
 
@@ -92,10 +92,8 @@ def _exact_profile(phases: Sequence[_Phase]) -> PiecewisePolynomial:
     breaks: list[float] = []
     rows: list[list[float]] = []
     for poly, origin, scale, start, end, pieces in phases:
-        for i in range(pieces):
-            b = start + (end - start) * (1.0 - cos(pi * i / pieces)) / 2.0
-            # a piece narrower than the spacing of floats near b disappears
-            if (not breaks or b > breaks[-1]) and b < end:
+        for b in _chebyshev_cuts(start, end, pieces).tolist():
+            if not breaks or b > breaks[-1]:
                 try:
                     rows.append(_taylor_at(poly, origin, scale, b))
                 except OverflowError:
@@ -143,7 +141,8 @@ def smoothstep_profile(
         Number of Chebyshev-spaced pieces holding the same polynomial (default
         ``max(k, 1)``, which keeps the round-off of every derivative near
         1e-14 of its peak); 1 gives the single monomial form, whose round-off
-        grows like ``9^k`` (already 1e-12 at k = 4).
+        grows like ``8^k`` (measured 2e-13 of the peaks at k = 4, 1e-9 at
+        k = 8, 1e-5 at k = 12).
 
     Returns
     -------
@@ -324,7 +323,8 @@ def rest_to_rest(
     rest_order : int, optional
         ``k >= 1``.  Default: the seed's profiles exactly as printed (k = 4,
         one polynomial per phase).  Given, the profile of that order, cut into
-        pieces for round-off (for k = 4 equal to the seed's to about 1e-14).
+        pieces for round-off (for k = 4 the seed's function, to the 2e-13 of
+        the peaks that its one-piece form loses).
 
     Returns
     -------

@@ -26,7 +26,13 @@ def waypoint_path(
     gives continuity ``2*continuity >= continuity`` at interior waypoints.
     With two waypoints and ``continuity = 4`` it is the poly9 maneuver of seed
     eq. (29).  High-degree splines can overshoot between unevenly spaced
-    waypoints; check the path if the spacing varies a lot.
+    waypoints; check the path if the spacing varies a lot.  Above
+    ``continuity = 4`` every interval is held in ``continuity`` Chebyshev-spaced
+    pieces, as the profiles of :func:`rest_to_rest` are: one monomial of degree
+    ``2c + 1`` per interval cancels badly (4e-9 of each derivative's peak at
+    c = 8, 1e-4 at c = 12); with the pieces the error is that of scipy's
+    collocation solve, 1e-13 at c = 8 and 1e-11 at c = 12 (measured for two
+    waypoints against the exact smoothstep).
 
     Parameters
     ----------
@@ -35,8 +41,9 @@ def waypoint_path(
     waypoints : array_like, shape (K, dim)
         Positions; a 1-D array of length K is a scalar path.
     continuity : int, optional
-        Order up to which the path is continuous and at rest at the ends
-        (default 4, the relative degree of the crane servo constraints).
+        Order up to which the path is continuous and at rest at the ends: the
+        relative degree of the servo constraints (default 4, the cranes';
+        ``2n`` for a chain of ``n`` masses).
 
     Returns
     -------
@@ -65,5 +72,10 @@ def waypoint_path(
     rest = [(j, np.zeros(points.shape[1])) for j in range(1, continuity + 1)]
     from scipy.interpolate import make_interp_spline  # lazy: about a second to import
 
-    spline = make_interp_spline(grid, points, k=2 * continuity + 1, bc_type=(rest, rest))
-    return PiecewisePolynomial.from_bspline(spline)
+    # The collocation system of a high degree is ill-conditioned: solve for the
+    # displacements from the first waypoint, so that its error scales with them
+    # and not with the coordinates (2e-10 of the derivatives at continuity 12).
+    offset = points[0]
+    spline = make_interp_spline(grid, points - offset, k=2 * continuity + 1, bc_type=(rest, rest))
+    path = PiecewisePolynomial.from_bspline(spline, pieces=1 if continuity <= 4 else continuity)
+    return path._shifted(offset)

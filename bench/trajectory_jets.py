@@ -19,14 +19,17 @@ import numpy as np
 from servodae.trajectories import rest_to_rest
 
 
-def best_time(fn, repeat: int) -> float:
+def best_time(fn, repeat: int) -> tuple[float, float]:
+    """Best wall-clock and best CPU time (all threads) of ``repeat`` calls; on a
+    shared machine the CPU time is the steadier of the two."""
     fn()  # compile and warm the caches
-    times = []
+    wall, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        w, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        wall.append(time.perf_counter() - w)
+        cpu.append(time.process_time() - c)
+    return min(wall), min(cpu)
 
 
 def main() -> None:
@@ -42,23 +45,21 @@ def main() -> None:
         "rest_order=8 (8 pieces, deg 17)": rest_to_rest(g0, gf, 0.0, 3.0, rest_order=8),
         "three_phase rest_order=8 (deg 16)": rest_to_rest(g0, gf, 0.0, 3.0, "three_phase", rest_order=8),
     }
-    print(f"jets(t, order) on {args.points:.0e} points, dim 2, best of {args.repeat}")
-    print(f"{'path':36s} {'order 4':>9s} {'order 8':>9s} {'per deriv. 4':>13s} {'per deriv. 8':>13s} {'ratio':>6s}")
+    print(f"jets(t, order) on {args.points:.0e} points, dim 2, best of {args.repeat}; wall (CPU) time in ms")
+    head = ("path", "order 4", "order 8", "per deriv. 4", "per deriv. 8", "ratio")
+    print(f"{head[0]:34s} {head[1]:>15s} {head[2]:>15s} {head[3]:>15s} {head[4]:>15s} {head[5]:>11s}")
     per = {}
     for name, path in paths.items():
-        t4 = best_time(lambda path=path: path.jets(t, 4), args.repeat)
-        t8 = best_time(lambda path=path: path.jets(t, 8), args.repeat)
-        per[name] = (t4, t8)
-        d4, d8 = t4 / 5, t8 / 9
-        print(f"{name:36s} {t4 * 1e3:7.1f}ms {t8 * 1e3:7.1f}ms {d4 * 1e3:11.2f}ms {d8 * 1e3:11.2f}ms {d8 / d4:6.2f}")
-    crane = per["poly9 (seed, 1 piece, deg 9)"][0]
-    chain = per["rest_order=8 (8 pieces, deg 17)"][1]
+        w4, c4 = best_time(lambda path=path: path.jets(t, 4), args.repeat)
+        w8, c8 = best_time(lambda path=path: path.jets(t, 8), args.repeat)
+        per[name] = (w4, c4, w8, c8)
+        cells = [f"{w * 1e3:6.1f} ({c * 1e3:6.1f})" for w, c in ((w4, c4), (w8, c8), (w4 / 5, c4 / 5), (w8 / 9, c8 / 9))]
+        print(f"{name:34s} " + " ".join(f"{x:>15s}" for x in cells) + f" {w8 / 9 / (w4 / 5):4.2f} ({c8 / 9 / (c4 / 5):4.2f})")
+    crane, chain = per["poly9 (seed, 1 piece, deg 9)"], per["rest_order=8 (8 pieces, deg 17)"]
     print(
-        f"\nthe reference of a 4-mass chain (rest_order=8, order 8) costs {chain / crane:.2f}x the crane's "
-        f"(seed poly9, order 4) for {9 / 5:.2f}x the derivatives"
+        f"\nthe reference of a 4-mass chain (rest_order=8, order 8) costs {chain[2] / crane[0]:.2f}x "
+        f"({chain[3] / crane[1]:.2f}x CPU) the crane's (seed poly9, order 4) for {9 / 5:.2f}x the derivatives"
     )
-    out = (args.points * 9 * 2 * 8) / 1e6
-    print(f"order-8 output: {out:.0f} MB written per call ({out / (chain * 1e3):.2f} GB/s)")
 
 
 if __name__ == "__main__":

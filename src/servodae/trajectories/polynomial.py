@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DimensionError, ParameterError
-from .base import ANALYTIC, Trajectory, _as_grid, _ordinal
+from .base import ANALYTIC, Trajectory, _as_grid, _check_order, _ordinal
 
 if TYPE_CHECKING:
     from scipy.interpolate import BSpline
@@ -38,6 +38,15 @@ def _roundoff_floor(
     return 1e3 * np.finfo(float).eps * falling * np.asarray(magnitude) / np.asarray(width) ** j
 
 
+def _chebyshev_cuts(start: float, end: float, pieces: int) -> NDArray[np.float64]:
+    """Left ends of ``pieces`` pieces of ``[start, end]``, Chebyshev-spaced (dense
+    at both ends), strictly increasing; pieces narrower than the float spacing vanish."""
+    cuts = start + (end - start) * (1.0 - np.cos(np.pi * np.arange(pieces) / pieces)) / 2.0
+    keep = np.r_[True, np.diff(cuts) > 0] & (cuts < end)
+    keep[0] = True
+    return cuts[keep]
+
+
 class PiecewisePolynomial(Trajectory):
     """Piecewise polynomial path with exact derivatives and measured smoothness.
 
@@ -51,6 +60,15 @@ class PiecewisePolynomial(Trajectory):
         Strictly increasing times ``t_0 < ... < t_n``; ``t0 = t_0``, ``tf = t_n``.
     coefficients : array_like, shape (n, dim, degree+1)
         Polynomial coefficients per piece and component.
+    exact : bool, optional
+        True if the coefficients are correctly rounded values of exact ones
+        (the profiles of :mod:`.profiles`); then "equal" and "zero" are judged
+        against the round-off of the coefficients themselves.  Default False:
+        the coefficients may come from data (splines through samples), whose
+        round-off is amplified by ``degree!/(degree-j)!/width^j`` in the
+        j-th derivative.  That bound is far above the true derivatives of a
+        high-degree polynomial cut into narrow pieces, so it would report rest
+        orders that are not there.
 
     Attributes
     ----------
@@ -72,7 +90,14 @@ class PiecewisePolynomial(Trajectory):
     (0, array([2.]))
     """
 
-    def __init__(self, breakpoints: ArrayLike, coefficients: ArrayLike) -> None:
+    def __init__(self, breakpoints: ArrayLike, coefficients: ArrayLike, *, exact: bool = False) -> None:
+        self._init(breakpoints, coefficients, exact, resolution=None)
+
+    def _init(
+        self, breakpoints: ArrayLike, coefficients: ArrayLike, exact: bool, resolution: NDArray[np.float64] | None
+    ) -> None:
+        """``__init__``; ``resolution`` (shape (n,)) is the width of the data
+        interval behind each piece, for the round-off floor (default: the piece)."""
         breaks = _as_grid(breakpoints, "breakpoints", minimum=2)
         coefs = np.asarray(coefficients, dtype=float)
         n = breaks.size - 1
@@ -84,6 +109,8 @@ class PiecewisePolynomial(Trajectory):
         if not np.all(np.isfinite(coefs)):
             raise ParameterError("coefficients contain NaN or inf; pass finite coefficients")
         self._breaks = breaks
+        self._exact = bool(exact)
+        self._resolution = resolution
         self.t0, self.tf = float(breaks[0]), float(breaks[-1])
         self.dim = coefs.shape[1]
         self.degree = coefs.shape[2] - 1
@@ -92,27 +119,32 @@ class PiecewisePolynomial(Trajectory):
         for _ in range(self.degree):
             prev = self._derivs[-1]
             self._derivs.append(prev[..., 1:] * np.arange(1, prev.shape[-1]))
-        self._measure_smoothness()
+        self._measure_smoothness(np.diff(breaks) if resolution is None else resolution)
 
     def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
         """As :meth:`Trajectory.jets`; inside ``[t0, tf]`` a compiled Horner
         loop writes the solvers' layout directly (the reference jets were the
-        largest cost of the flat reference on long grids)."""
+        largest cost of the flat reference on long grids).  Any ``order``:
+        the columns of derivatives above :attr:`degree` are exact zeros."""
+        order = _check_order(order)
         times = np.atleast_1d(np.asarray(t, dtype=float))
-        if times.ndim != 1 or order < 0 or times.size == 0 or not (times.min() >= self.t0 and times.max() <= self.tf):
+        if times.ndim != 1 or times.size == 0 or not (times.min() >= self.t0 and times.max() <= self.tf):
             return super().jets(t, order)
         if getattr(self, "_packed", None) is None:
+            # packed[k, p, j*dim + i]: coefficient of x**p in the j-th derivative of
+            # component i on piece k, so that one power p updates all derivatives
+            # with one contiguous (vectorizable) loop.
             deg = self.degree
-            packed = np.zeros((deg + 1, self._breaks.size - 1, self.dim, deg + 1))
+            packed = np.zeros((self._breaks.size - 1, deg + 1, deg + 1, self.dim))
             for j, c in enumerate(self._derivs):
-                packed[j, :, :, : c.shape[-1]] = c
-            self._packed = packed
+                packed[:, : c.shape[-1], j, :] = c.transpose(0, 2, 1)
+            self._packed = packed.reshape(self._breaks.size - 1, deg + 1, (deg + 1) * self.dim)
         out = np.zeros((times.size, (order + 1) * self.dim))
         _pp_kernel()(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
         return out
 
     @classmethod
-    def from_bspline(cls, spline: BSpline) -> PiecewisePolynomial:
+    def from_bspline(cls, spline: BSpline, pieces: int = 1) -> PiecewisePolynomial:
         """Convert a (vector-valued) :class:`scipy.interpolate.BSpline`.
 
         Taylor coefficients are taken at the left end of every knot interval
@@ -123,13 +155,28 @@ class PiecewisePolynomial(Trajectory):
         ----------
         spline : BSpline
             Spline with coefficients of shape (n, dim) or (n,).
+        pieces : int, optional
+            Cut every knot interval into this many Chebyshev-spaced pieces
+            (Taylor coefficients from the spline at each cut), which keeps the
+            monomial form of a high degree accurate (see :mod:`.profiles`).
         """
         k = spline.k
-        breaks = np.unique(spline.t[k : spline.t.size - k])
-        left = breaks[:-1]
+        knots = np.unique(spline.t[k : spline.t.size - k])
+        cuts = [_chebyshev_cuts(a, b, pieces) for a, b in zip(knots[:-1], knots[1:])]
+        left = np.concatenate(cuts)
+        breaks = np.append(left, knots[-1])
+        resolution = np.repeat(np.diff(knots), [c.size for c in cuts])
         coefs = [spline(left, nu=j) / math.factorial(j) for j in range(k + 1)]
         coefs = np.stack([c.reshape(left.size, -1) for c in coefs], axis=-1)
-        return cls(breaks, coefs)
+        path = cls.__new__(cls)
+        path._init(breaks, coefs, exact=False, resolution=resolution)
+        # A spline of degree k is C^(k - multiplicity) at a knot; more measured
+        # continuity is a jump below the tolerance (a fit of smooth data), not
+        # derivatives that may be used.
+        inner = spline.t[k + 1 : spline.t.size - k - 1]
+        if inner.size:
+            path._cap_smoothness(k - int(np.unique(inner, return_counts=True)[1].max()))
+        return path
 
     @property
     def breakpoints(self) -> NDArray[np.float64]:
@@ -188,7 +235,7 @@ class PiecewisePolynomial(Trajectory):
                     out[j][:, sel] = r
         return out
 
-    def _measure_smoothness(self) -> None:
+    def _measure_smoothness(self, resolution: NDArray[np.float64]) -> None:
         """Set smoothness (with the first jump) and the rest orders at both ends."""
         n = self._breaks.size - 1
         widths = np.diff(self._breaks)
@@ -201,11 +248,16 @@ class PiecewisePolynomial(Trajectory):
         # The floor is taken on the largest component: a component whose
         # coefficients are round-off of the others (a displacement of 1e-311 m
         # beside metres) must not be judged on its own, subnormal, scale.
-        tolerance = [
-            _RTOL_CONTINUITY * self._term_scale(j, pieces, widths)
-            + _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), widths[:, None], self.degree, j)
-            for j in range(self.degree + 1)
-        ]
+        # Exact coefficients carry only their own rounding: the floor is the
+        # round-off of the largest component's terms on the same piece.
+        tolerance = []
+        for j in range(self.degree + 1):
+            scale = self._term_scale(j, pieces, widths)
+            if self._exact:
+                floor = 1e3 * np.finfo(float).eps * scale.max(axis=1, keepdims=True)
+            else:
+                floor = _roundoff_floor(np.full_like(magnitude, magnitude.max(initial=0.0)), resolution[:, None], self.degree, j)
+            tolerance.append(_RTOL_CONTINUITY * scale + floor)
         self.smoothness, self._jump = ANALYTIC, None
         for j in range(self.degree + 1):
             gap = np.abs(
@@ -227,6 +279,29 @@ class PiecewisePolynomial(Trajectory):
         self.rest_start = rest(0, 0.0)
         self.rest_end = rest(n - 1, float(widths[-1]))
 
+    def _shifted(self, offset: NDArray[np.float64]) -> PiecewisePolynomial:
+        """``self + offset`` (shape (dim,)), judged with the same round-off floor."""
+        coefs = self.coefficients
+        coefs[:, :, 0] += offset
+        path = type(self).__new__(type(self))
+        path._init(self._breaks, coefs, self._exact, self._resolution)
+        if path.smoothness > self.smoothness:  # keep a cap of from_bspline
+            path.smoothness, path._jump = self.smoothness, self._jump
+        return path
+
+    def _cap_smoothness(self, order: int) -> None:
+        """Lower a measured smoothness that the construction does not support to
+        ``order``, locating the largest jump of the next derivative."""
+        if self.smoothness <= order or self._breaks.size < 3:
+            return
+        n = self._breaks.size - 1
+        j = order + 1
+        gap = np.abs(
+            self._horner(j, np.arange(n - 1), np.diff(self._breaks)[:-1])
+            - self._horner(j, np.arange(1, n), np.zeros(n - 1))
+        ).max(axis=1)
+        self.smoothness, self._jump = order, (float(self._breaks[1 + int(np.argmax(gap))]), j)
+
     def _smoothness_detail(self) -> str:
         if self._jump is None:
             return ""
@@ -247,7 +322,7 @@ _prange = range  # numba.prange once the kernel is compiled
 
 def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel
     last = breaks.size - 2
-    deg = packed.shape[-1] - 1
+    deg = packed.shape[1] - 1
     for n in _prange(t.size):
         k = np.searchsorted(breaks, t[n], side="right") - 1
         if k < 0:
@@ -255,12 +330,14 @@ def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel
         if k > last:
             k = last
         x = t[n] - breaks[k]
-        for j in range(order + 1):
-            for i in range(dim):
-                acc = 0.0
-                for p in range(deg - j, -1, -1):
-                    acc = acc * x + packed[j, k, i, p]
-                out[n, j * dim + i] = acc
+        row = out[n]
+        # Horner for all derivatives at once: the j-th, of degree deg - j, enters
+        # at p = deg - j (row starts at zero).  Independent chains side by side
+        # instead of one latency-bound chain per derivative.
+        for p in range(deg, -1, -1):
+            coef = packed[k, p]
+            for m in range((min(order, deg - p) + 1) * dim):
+                row[m] = row[m] * x + coef[m]
 
 
 def _pp_kernel():

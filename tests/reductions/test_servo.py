@@ -56,7 +56,7 @@ def _chain_recursion(n, masses, k, t):
 @pytest.mark.parametrize("n", [3, 4])
 def test_longer_chains_exact_inverse_equals_the_recursion(n):
     masses, k = [1.0 + 0.5 * i for i in range(n)], 4.0
-    sol = servodae.solve(chain(n), "flat", dt=0.01)
+    sol = servodae.solve(chain(n, profile="poly9"), "flat", dt=0.01)
     want = _chain_recursion(n, masses, k, sol.t)
     assert np.max(np.abs(sol["F"] - want)) <= 1e-8 * np.max(np.abs(want))
 
@@ -70,14 +70,22 @@ def test_two_mass_chain_time_stepping_orders():
 
 @pytest.mark.parametrize("n", [3, 4])
 def test_longer_chains_backward_euler_order_one(n):
-    """On the index-3 round; the poly9 reference is at rest to order 4 only, so
-    F jumps at t0 and backward Euler has an O(1) first-step error in it: the
-    order is measured after t0 + 1 s (with a reference at rest to order 2n it
-    holds from t0)."""
+    """On the index-3 round, over the whole maneuver: the default reference is
+    at rest to the order 2n, so the chain starts at rest."""
     prob = chain(n)
+    errs = [servodae.solve(prob, "be-minimal", dt=dt).errors()["F"] for dt in DTS[:3]]
+    assert _slope(DTS[:3], errs) == pytest.approx(1.0, abs=0.25), errs
+
+
+def test_seed_profile_on_a_three_mass_chain_starts_with_a_force_jump():
+    """poly9 is at rest to order 4 only: F(t0) != 0 for three masses, and
+    backward Euler's first step carries an O(1) error in F (index 3), while it
+    converges with order 1 after t0 + 1 s."""
+    prob = chain(3, profile="poly9")
     errs = []
     for dt in DTS[:3]:
         sol = servodae.solve(prob, "be-minimal", dt=dt)
+        assert abs(sol.reference()["F"][0]) > 1.0
         late = sol.t >= 1.0
         errs.append(np.max(np.abs(sol["F"][late] - sol.reference()["F"][late])))
     assert _slope(DTS[:3], errs) == pytest.approx(1.0, abs=0.25), errs

@@ -23,7 +23,7 @@ def chain(
     end: tuple = (1.0,),
     t0: float = 0.0,
     tf: float = 5.0,
-    profile: str = "poly9",
+    profile: str = "smoothstep",
     rest_order: int | None = None,
     masses=None,
     k: float = 4.0,
@@ -33,8 +33,10 @@ def chain(
     Minimal coordinates ``x1 .. xn`` (positions, measured from the rest
     positions), control ``F`` on mass 1, output ``y = xn``.  Default masses
     ``1, 1.5, 2, ...``.  The reference moves the last mass from ``start`` to
-    ``end``; a rest-to-rest profile with ``rest_order >= 2n`` keeps every
-    mass at rest at both ends.
+    ``end``; by default a smoothstep at rest to the order ``2n`` of the
+    servo constraint's relative degree, so that every mass is at rest at
+    both ends (``profile="poly9"`` gives the seed's (29), at rest to order 4
+    only: the force then jumps at t0 for n >= 3).
     """
     from ..trajectories import rest_to_rest
 
@@ -52,6 +54,8 @@ def chain(
         raise ValueError(f"give {n} masses, got {len(masses)}")
     params = {f"m{i + 1}": v for i, v in enumerate(masses)}
     params["k"] = float(k)
+    if rest_order is None and profile == "smoothstep":
+        rest_order = 2 * n  # the relative degree of x_n
     kw = {} if rest_order is None else {"rest_order": rest_order}
     return ServoProblem.from_energies(
         x,

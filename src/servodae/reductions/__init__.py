@@ -127,7 +127,13 @@ def _index5(problem) -> DAE:
 
 
 def _projection(problem) -> DAE:
-    return projection_form(_servo(problem), split=_split(problem))
+    dae = projection_form(_servo(problem), split=_split(problem))
+    if isinstance(problem, ServoProblem):
+        # the projection removes one level of the index, two like one minimal extension
+        index = servo_forms(problem)[0].index - 2
+        if index != dae.index:
+            dae = dae.replace(index=index, name=dae.name.replace("index-3", f"index-{index}"))
+    return dae
 
 
 _BDF = {f"bdf{k}": f"bdf{k}" for k in range(2, 6)}

@@ -68,3 +68,10 @@ def test_non_minimum_phase_is_refused():
     unstable = absorber_crane(c_a=-20.0)
     with pytest.raises(servodae.ModelError, match=r"unstable \(non-minimum phase\): eigenvalue 2\+6j .*mode \(y: .*y_dot: 1\)"):
         servodae.solve(unstable, "be-redundant", dt=0.01)
+
+
+def test_analyze_reports_the_internal_dynamics_and_their_stability(crane):
+    text = servodae.analyze(crane)
+    assert "internal dynamics (Remark 6, a = 2 < n - a = 3): y, y_dot" in text
+    assert "stable along the reference (minimum phase): largest real part of the eigenvalues -2 1/s" in text
+    assert "unstable (non-minimum phase)" in servodae.analyze(absorber_crane(c_a=-20.0))

@@ -107,3 +107,9 @@ def test_a_servo_problem_without_reference_is_refused():
     prob = chain(2).with_reference(None)
     with pytest.raises(servodae.ModelError, match="no reference"):
         servodae.solve(prob, "flat", dt=0.1)
+
+
+def test_analyze_a_servo_problem():
+    text = servodae.analyze(chain(3))
+    assert "minimal extension in 3 round(s)" in text and "purely tangential realization" in text
+    assert "(23a)-(23b): 7;" in text and "differentially flat" in text

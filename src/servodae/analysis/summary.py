@@ -11,9 +11,13 @@ and (13a)-(13d) (the flat index-1 form), (25a)-(25c).
 
 from __future__ import annotations
 
+import numpy as np
+
+from ..errors import ModelError
 from ..formulations import formulation
-from ..problems import CraneProblem
-from ..reductions import index5_form, redundant_form
+from ..problems import CraneProblem, ServoProblem
+from ..reductions import index5_form, redundant_form, servo_forms
+from ..reference import InternalDynamicsReference
 from .assumption1 import check_assumption1
 from .index import differentiation_index
 from .realization import realization
@@ -44,6 +48,8 @@ def analyze(crane: CraneProblem) -> str:
     >>> print(analyze(servodae.models.planar()))  # doctest: +ELLIPSIS
     planar: ...
     """
+    if isinstance(crane, ServoProblem):
+        return _analyze_servo(crane)
     lines = [f"{crane.name}: {crane.description}" if crane.description else crane.name]
     lines.append(
         f"  n = {crane.n} redundant coordinates (p = {', '.join(s.name for s in crane.p)}; x = {', '.join(s.name for s in crane.x)}), "
@@ -54,14 +60,56 @@ def analyze(crane: CraneProblem) -> str:
     if crane.a == len(crane.p):
         flat = formulation(crane, "flat")
         idx.append(f"(13a)-(13d): {differentiation_index(flat.dae)}")
+    else:
+        idx.append(f"(13a)-(13d): {differentiation_index(formulation(crane, 'flat').dae)} (with internal dynamics)")
     lines.append("  differentiation index " + ", ".join(idx))
     lines.append(f"  realization (Sect. 2): {realization(crane)}")
     if crane.reference is None:
         lines.append("  Assumption 1: no reference trajectory to check it on")
     elif flat is None:
-        lines.append("  Assumption 1: needs p along the trajectory; call check_assumption1(crane, path=...)")
+        lines += _internal_dynamics(crane)
     else:
         rep = check_assumption1(crane)
         lines += ["  " + ln for ln in str(rep).splitlines()]
     return "\n".join(lines)
 
+
+
+def _internal_dynamics(crane: CraneProblem) -> list[str]:
+    """Remark 6: the differential coordinates left in (13) and their stability along the reference."""
+    form = formulation(crane, "flat")
+    states = form.variable_names[: 2 * form.nq]
+    lines = [f"  internal dynamics (Remark 6, a = {crane.a} < n - a = {len(crane.p)}): {', '.join(states)}"]
+    ref = InternalDynamicsReference(crane)
+    times = np.linspace(crane.reference.t0, crane.reference.tf, 41)
+    try:
+        t, Y, gam = ref.solve(times)
+        worst = max(float(np.max(np.linalg.eigvals(ref.linearization(t[k], Y[k], gam[k])).real)) for k in range(t.size))
+        lines.append(f"  stable along the reference (minimum phase): largest real part of the eigenvalues {worst:.4g} 1/s")
+    except ModelError as e:
+        lines.append(f"  {e}")
+    lines.append("  Assumption 1: needs p along the trajectory; call check_assumption1(crane, path=...)")
+    return lines
+
+
+def _analyze_servo(servo: ServoProblem) -> str:
+    """The summary of a servo problem in minimal coordinates: the rounds of
+    minimal extension with their true indices, the realization, flatness."""
+    lines = [servo.name]
+    lines.append(
+        f"  f = {servo.nf} minimal coordinates ({', '.join(s.name for s in servo.mu)}), "
+        f"a = {servo.a} controls ({', '.join(s.name for s in servo.u)}), outputs s = ({', '.join(str(e) for e in servo.s)})"
+    )
+    forms = servo_forms(servo)
+    idx = [f"{f.name}: {differentiation_index(f, max_index=forms[0].index + 1)}" for f in forms]
+    lines.append(f"  minimal extension in {len(forms) - 1} round(s); differentiation index " + "; ".join(idx))
+    try:
+        lines.append(f"  realization (Sect. 2): {realization(servo)}")
+    except ModelError as e:  # pragma: no cover - a degenerate output map
+        lines.append(f"  realization: {e}")
+    last = forms[-1]
+    if last.purely_algebraic:
+        lines.append("  differentially flat: the index-1 form is purely algebraic (the exact inverse)")
+    else:
+        lines.append(f"  internal dynamics (Remark 6): {', '.join(s.name for s in last.q)} stay differential in the index-1 form")
+    return "\n".join(lines)

@@ -218,3 +218,20 @@ def test_user_crane_example(monkeypatch, capsys):
     sol2, errors2 = ns["main"](dt=0.01)
     assert errors2["M_w"] / errors["M_w"] == pytest.approx(0.5, abs=0.1)
     assert np.allclose(sol["x"], sol.reference()["x"]) and sol.t[-1] == pytest.approx(4.0)
+
+
+def test_plain_sympy_symbols_work_as_coordinates():
+    """A model written with sympy.symbols (no assumptions) is the same model."""
+    s, l, x, z = sp.symbols("s l x z")
+    m_t, m, J, r, g = sp.symbols("m_t m J r g")
+    F_t, M_w = sp.symbols("F_t M_w")
+    d = servodae.derivative
+    crane = CraneProblem.from_energies(
+        [s, l], [x, z], kinetic=(m_t * d(s) ** 2 + J / r**2 * d(l) ** 2 + m * (d(x) ** 2 + d(z) ** 2)) / 2, potential=m * g * z,
+        constraints=[((x - s) ** 2 + z**2 - l**2) / 2], controls=[F_t, M_w], generalized_forces=[F_t, M_w / r],
+        params={m_t: 10.0, m: 100.0, J: 0.1, r: 0.1, g: 9.81}, reference=servodae.rest_to_rest([0, -4], [5, -1], 0.0, 3.0),
+        initial_guess={s: 0.0, l: 4.0, x: 0.0, z: -4.0}, name="plain",
+    )
+    assert all(q.is_real for q in crane.q) and crane.M1 == servodae.models.planar().M1
+    sol = servodae.solve(crane, "be-redundant", dt=0.1)
+    assert sol["M_w"][0] == pytest.approx(-98.1) and sol.errors()["F_t"] == pytest.approx(70.043, abs=1e-3)

@@ -64,6 +64,14 @@ def gamma_jets(gamma: Sequence[sp.Symbol], order: int = GAMMA_ORDER) -> list[sp.
     return [sp.Matrix([derivative(s, k) for s in gamma]) for k in range(order + 1)]
 
 
+def _real(expr):
+    """``expr`` with every SymPy symbol replaced by servodae's real symbol of
+    the same name: a model may be written with plain ``sympy.Symbol``s."""
+    expr = sp.sympify(expr)
+    plain = {s: symbol(s.name) for s in expr.free_symbols if isinstance(s, sp.Symbol) and s != symbol(s.name)}
+    return expr.xreplace(plain) if plain else expr
+
+
 def _as_symbols(seq, what: str) -> tuple[sp.Symbol, ...]:
     out = []
     for s in seq:
@@ -71,7 +79,7 @@ def _as_symbols(seq, what: str) -> tuple[sp.Symbol, ...]:
             s = symbol(s)
         if not isinstance(s, sp.Symbol):
             raise ModelError(f"{what} must be SymPy symbols or names, got {s!r}")
-        out.append(s)
+        out.append(symbol(s.name))  # plain sympy.Symbol -> servodae's real symbol
     if len(set(out)) != len(out):
         raise ModelError(f"{what} contains a symbol twice: {out}")
     return tuple(out)
@@ -91,7 +99,7 @@ def _column(expr, n: int | None, what: str) -> sp.Matrix:
 def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
     out: dict[sp.Symbol, float] = {}
     for k, v in (params or {}).items():
-        key = symbol(k) if isinstance(k, str) else k
+        key = symbol(k) if isinstance(k, str) else symbol(getattr(k, "name", str(k)))
         try:
             val = float(v)
         except (TypeError, ValueError):
@@ -103,7 +111,7 @@ def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
 
 
 def _initial_guess(values: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
-    return {symbol(k) if isinstance(k, str) else k: float(v) for k, v in (values or {}).items()}
+    return {symbol(k) if isinstance(k, str) else symbol(k.name): float(v) for k, v in (values or {}).items()}
 
 
 class ProblemBase:

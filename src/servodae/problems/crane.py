@@ -5,6 +5,7 @@ coordinates ``q = (p, x)`` (crane ``p``, load ``x``), holonomic constraints
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cached_property
 
 import numpy as np
@@ -12,7 +13,7 @@ import sympy as sp
 
 from ..errors import DimensionError, ModelError, ParameterError
 from ..symbolic import derivative, diff_t, symbol, tidy
-from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params
+from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
 from .lagrange import _input_matrix, lagrange_equations
 from .servo import ServoProblem
 
@@ -106,7 +107,7 @@ class CraneProblem(ProblemBase):
                 f"the problem has {a} servo constraints (load coordinates {[s.name for s in self.x]}) "
                 f"but {len(self.u)} controls {[s.name for s in self.u]}; servo constraints need as many controls as constrained outputs"
             )
-        self.g = _column(g, None, "holonomic constraints g")
+        self.g = _real(_column(g, None, "holonomic constraints g"))
         m = self.g.shape[0]
         lam = lam if lam is not None else (["lambda"] if m == 1 else [f"lambda_{i + 1}" for i in range(m)])
         self.lam = _as_symbols(lam, "multipliers lambda")
@@ -117,12 +118,12 @@ class CraneProblem(ProblemBase):
                 f"Assumption 1 needs m <= a <= n - a, got m = {m} constraints, a = {a} load coordinates, "
                 f"n - a = {n_p} crane coordinates"
             )
-        M = sp.Matrix(M)
+        M = _real(sp.Matrix(M))
         if M.shape != (n, n):
             raise DimensionError(f"mass matrix must be {n} x {n} for q = (p, x), got {M.shape}")
         self._M = M
-        self._f = _column(f, n, "force vector f")
-        self.B1 = sp.Matrix(B1)
+        self._f = _real(_column(f, n, "force vector f"))
+        self.B1 = _real(sp.Matrix(B1))
         if self.B1.shape != (a, n_p):
             raise DimensionError(f"input matrix B1 must be {a} x {n_p} (controls x crane coordinates), got {self.B1.shape}")
         if gamma is None:
@@ -133,11 +134,11 @@ class CraneProblem(ProblemBase):
         self.params = _params(params)
         self.reference = reference
         self.initial_guess = _initial_guess(initial_guess)
-        self.conditions = tuple(conditions)
+        self.conditions = tuple(dataclasses.replace(c, expr=_real(c.expr)) for c in conditions)
         self.minimal = None
         if minimal is not None:
             mu, phi = minimal
-            self.minimal = (_as_symbols(mu, "minimal coordinates mu"), _column(phi, n, "coordinate map phi"))
+            self.minimal = (_as_symbols(mu, "minimal coordinates mu"), _real(_column(phi, n, "coordinate map phi")))
         self._check_structure()
         self._check_physical()
         self._check_reference()

@@ -10,7 +10,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..symbolic import derivative, symbol
-from .base import _column
+from .base import _column, _real
 
 __all__ = ["lagrange_equations"]
 
@@ -30,10 +30,10 @@ def lagrange_equations(T, V, q: Sequence[sp.Symbol]) -> tuple[sp.Matrix, sp.Matr
     M : Matrix, shape (n, n)
     f : Matrix, shape (n, 1)
     """
-    q = list(q)
+    q = [symbol(s.name) if isinstance(s, sp.Symbol) else symbol(s) for s in q]
     qd = sp.Matrix([derivative(s) for s in q])
-    T = sp.sympify(T)
-    V = sp.sympify(V)
+    T = _real(T)
+    V = _real(V)
     p_mom = sp.Matrix([sp.diff(T, v) for v in qd])
     M = p_mom.jacobian(qd)
     if any(s in qd.free_symbols for s in M.free_symbols):
@@ -52,7 +52,7 @@ def _input_matrix(generalized_forces, coords, driven, u, params) -> sp.Matrix:
     which must be linear in ``u``."""
     names = {s.name: s for s in (*coords, *u)}
     names.update({str(k): symbol(str(k)) for k in (params or {})})
-    Q = _column([sp.sympify(e, locals=names) for e in generalized_forces], len(driven), "generalized_forces")
+    Q = _real(_column([sp.sympify(e, locals=names) for e in generalized_forces], len(driven), "generalized_forces"))
     BT = Q.jacobian(sp.Matrix(u))
     if sp.simplify(Q - BT * sp.Matrix(u)) != sp.zeros(len(driven), 1):
         raise ModelError("generalized_forces must be linear in the controls (no offsets, no products of controls)")

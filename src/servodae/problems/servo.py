@@ -11,7 +11,7 @@ import sympy as sp
 
 from ..errors import DimensionError, ModelError
 from ..symbolic import derivative
-from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params
+from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
 from .lagrange import _input_matrix, lagrange_equations
 
 if TYPE_CHECKING:
@@ -67,14 +67,14 @@ class ServoProblem(ProblemBase):
         nf = len(self.mu)
         self.u = _as_symbols(u, "controls u")
         a = len(self.u)
-        self.M = sp.Matrix(M)
+        self.M = _real(sp.Matrix(M))
         if self.M.shape != (nf, nf):
             raise DimensionError(f"mass matrix must be {nf} x {nf}, got {self.M.shape}")
-        self.f = _column(f, nf, "force vector f")
-        self.B = sp.Matrix(B)
+        self.f = _real(_column(f, nf, "force vector f"))
+        self.B = _real(sp.Matrix(B))
         if self.B.shape != (a, nf):
             raise DimensionError(f"input matrix B must be {a} x {nf} (controls x coordinates), got {self.B.shape}")
-        self.s = _column(s, None, "outputs s")
+        self.s = _real(_column(s, None, "outputs s"))
         if self.s.shape[0] != a:
             raise DimensionError(
                 f"{self.s.shape[0]} servo constraints but {a} controls; servo constraints need as many controls as outputs"

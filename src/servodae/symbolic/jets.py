@@ -41,11 +41,12 @@ def derivative(sym: sp.Symbol, k: int = 1) -> sp.Symbol:
     resolved through the registry, so ``derivative(s_dot) == s_ddot``.
     """
     base, k0 = base_of(sym), order_of(sym)
+    base = symbol(base.name)  # a plain sympy.Symbol stands for servodae's real symbol of its name
     n = k0 + k
     if n == 0:
         return base
     out = symbol(base.name + _suffix(n))
-    _REGISTRY.setdefault(out, (base, n))
+    _REGISTRY[out] = (base, n)
     return out
 
 

@@ -113,3 +113,14 @@ def test_analyze_a_servo_problem():
     text = servodae.analyze(chain(3))
     assert "minimal extension in 3 round(s)" in text and "purely tangential realization" in text
     assert "(23a)-(23b): 7;" in text and "differentially flat" in text
+
+
+def test_double_pendulum_crane_has_index_seven():
+    """Hook and load on two ropes: relative degree 6, three rounds, flat.
+    (Its exact inverse and forward check run in the report: the first solve
+    compiles large kernels.)"""
+    from servodae.models.double_pendulum import double_pendulum_crane
+
+    forms = servo_forms(double_pendulum_crane())
+    assert [f.index for f in forms] == [7, 5, 3, 1]
+    assert [len(f.q) for f in forms] == [4, 2, 1, 0] and forms[-1].purely_algebraic

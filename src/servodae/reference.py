@@ -383,8 +383,10 @@ class InternalDynamicsReference:
         """Unknowns of (13) at the increasing times ``t`` (from ``t0``); ``(t, Y, gam)``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         ref = self.crane.reference
-        if t.size > 1 and not np.all(np.diff(t) > 0):
-            raise ValueError("the internal-dynamics reference needs increasing times")
+        if t.size > 1 and not np.all(np.diff(t) > 0):  # any order: integrate along the sorted times
+            ts, inverse = np.unique(t, return_inverse=True)
+            _, Ys, _ = self.solve(ts)
+            return t, Ys[inverse], self.form.jets(t)
         if t[0] < ref.t0:
             raise ValueError(f"the internal-dynamics reference starts at t0 = {ref.t0:g} s")
         y0 = self.rest_state()
@@ -453,6 +455,12 @@ class InternalDynamicsReference:
         out = self.form.named(Y, gam)
         out["t"] = t
         return out
+
+    def state(self, t0: float | None = None) -> dict:
+        """Consistent values ``symbol -> value`` at ``t0`` (default: the start)."""
+        t0 = self.crane.reference.t0 if t0 is None else t0
+        t, Y, gam = self.solve([t0])
+        return state_from(self.crane, self.form.named(Y, gam), gam[0, : 3 * self.crane.a])
 
 
 def exact_reference(problem, initial: dict | None = None):

@@ -471,9 +471,9 @@ def _exact_segments(crane: CraneProblem, t0: float, t1: float) -> tuple[list[_Se
     the number of flat points evaluated."""
     from scipy.interpolate import make_interp_spline  # lazy: scipy costs ~0.4 s at import
 
-    from .reference import FlatReference
+    from .reference import exact_reference
 
-    flat = FlatReference(crane)
+    flat = exact_reference(crane)
     names = [s.name for s in crane.u]
     edges = _pieces(crane, t0, t1)
     widths = np.diff(edges)
@@ -707,9 +707,9 @@ def _initial_state(solution, problem, model: _ForwardModel, t0: float) -> np.nda
     solution's own first values."""
     crane = _flat_crane(problem)
     if crane is not None:
-        from .reference import FlatReference
+        from .reference import exact_reference
 
-        state = FlatReference(crane).state(t0)
+        state = exact_reference(crane).state(t0)
         return np.array([state[s] for s in model.coords] + [state[derivative(s)] for s in model.coords], dtype=float)
     names = model.state_names
     missing = [n for n in names if n not in solution]

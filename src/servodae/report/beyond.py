@@ -1,0 +1,205 @@
+"""The report's "Beyond the paper" sections: servo problems that the seed's
+method covers (Sects. 2-4) but its two cranes do not exercise.
+
+* a chain of two and of three masses: purely tangential realization, index 5
+  and 7, exact inverse in closed form (two masses) and by a recursion;
+* the planar crane with a spring-damper absorber on its trolley: internal
+  dynamics (Remark 6), REF the index-1 form integrated on fine steps;
+* the double-pendulum crane (hook and load on two ropes): index 7 (only in
+  the full report: its kernels take minutes to compile once).
+
+Each section shows NUM against the exact (or reference) controls, the
+motion of every coordinate, the fitted convergence orders and the forward
+check of the exact controls; every curve is also a CSV file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..io import atomic_path, write_csv
+
+__all__ = ["Case", "CASES", "run_case"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One problem of the section: how to build it, which methods to run."""
+
+    name: str
+    title: str
+    make: Callable[[], object]
+    methods: Sequence[str]
+    dts: Sequence[float]
+    figure_dt: float
+    what: str  # one sentence: what to see
+    full_only: bool = False
+
+
+def _chain(n: int):
+    from ..models.chain import chain
+
+    return chain(n)
+
+
+def _absorber():
+    from ..models.absorber import absorber_crane
+
+    return absorber_crane()
+
+
+def _double_pendulum():
+    from ..models.double_pendulum import double_pendulum_crane
+
+    return double_pendulum_crane()
+
+
+CASES: tuple[Case, ...] = (
+    Case(
+        "chain2",
+        "Two-mass chain: force on the first mass, position of the second prescribed (index 5)",
+        lambda: _chain(2),
+        ("be-minimal", "radau-minimal", "projection"),
+        (0.05, 0.025, 0.0125, 0.00625),
+        0.05,
+        "The exact inverse is F = (m1 m2 / k) y'''' + (m1 + m2) y''; backward Euler and the projection method "
+        "converge with order 1 in F, Radau IIA with order 2 (the index-3 variable).",
+    ),
+    Case(
+        "chain3",
+        "Three-mass chain (index 7: three rounds of minimal extension)",
+        lambda: _chain(3),
+        ("be-minimal", "radau-minimal"),
+        (0.05, 0.025, 0.0125, 0.00625),
+        0.05,
+        "The time-stepping methods run on the round of index 3; the reference is at rest to order 6, so every "
+        "mass starts and ends at rest and backward Euler has order 1 from t0 on.",
+    ),
+    Case(
+        "absorber",
+        "Planar crane with a spring-damper absorber on the trolley (internal dynamics, Remark 6)",
+        _absorber,
+        ("be-redundant", "radau", "be-index1"),
+        (0.04, 0.02, 0.01, 0.005),
+        0.04,
+        "The absorber y is not fixed by the load's path: it follows a stable ODE driven by the trolley's "
+        "acceleration, started at rest; REF integrates the index-1 form (13) by Radau IIA on fine steps.",
+    ),
+    Case(
+        "double_pendulum",
+        "Double-pendulum crane: hook and load on two ropes (index 7)",
+        _double_pendulum,
+        ("be-minimal",),
+        (0.05, 0.025, 0.0125),
+        0.05,
+        "Three rounds of minimal extension; the controls must also swing the hook so that the load follows its path.",
+        full_only=True,
+    ),
+)
+
+
+def _order(dts, errs) -> float | None:
+    e = np.asarray(errs, dtype=float)
+    if np.any(~np.isfinite(e)) or np.any(e <= 1e-13):
+        return None
+    return float(np.polyfit(np.log(dts), np.log(e), 1)[0])
+
+
+def _plot(path: Path, t_ref, ref: dict, num: dict | None, names: Sequence[str], title: str, num_label: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = min(len(names), 3)
+    rows = (len(names) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.8 * cols, 2.6 * rows + 0.6), squeeze=False)
+    for k, name in enumerate(names):
+        ax = axes[k // cols][k % cols]
+        ax.plot(t_ref, ref[name], color="k", linewidth=1.3, label="REF (exact)")
+        if num is not None:
+            ax.plot(num["t"], num[name], "o", color="C3", markersize=3.2, markerfacecolor="none", label=num_label)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("t in s", fontsize=9)
+        ax.grid(alpha=0.3)
+        if k == 0:
+            ax.legend(fontsize=8)
+    for k in range(len(names), rows * cols):
+        axes[k // cols][k % cols].set_visible(False)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def run_case(case: Case, root: Path) -> dict:
+    """Solve, plot and check one case; returns what the report shows.
+
+    Returns
+    -------
+    dict
+        ``intro`` (text), ``figures`` (list of (relative path, caption, csv
+        paths)), ``table`` (rows: method, step sizes, errors, fitted order),
+        ``check`` (the forward check's deviation).
+    """
+    import servodae
+    from ..problems import ServoProblem
+
+    prob = case.make()
+    fine = np.linspace(prob.reference.t0, prob.reference.tf, 801)
+    ref = servodae.flat_solution(prob, fine)
+    controls = [s.name for s in prob.u]
+    coords = [s.name for s in (prob.mu if isinstance(prob, ServoProblem) else prob.p)]
+    if isinstance(prob, ServoProblem):
+        forms = servodae.reductions.servo_forms(prob)
+        structure = f"{len(forms) - 1} rounds of minimal extension, indices {', '.join(str(f.index) for f in forms)}"
+    else:
+        flat = servodae.formulation(prob, "flat")
+        structure = f"index-1 form (13) with internal dynamics in {', '.join(flat.variable_names[: flat.nq])}"
+    figs = []
+    write_csv(root / "csv" / f"beyond_{case.name}_ref.csv", {"t": fine, **{n: ref[n] for n in controls + coords}})
+    num = servodae.solve(prob, case.methods[0], dt=case.figure_dt)
+    write_csv(root / "csv" / f"beyond_{case.name}_{case.methods[0]}.csv", {"t": num.t, **{n: num[n] for n in controls}})
+    _plot(
+        root / "fig" / f"beyond_{case.name}_controls.png",
+        fine,
+        ref,
+        {"t": num.t, **{n: num[n] for n in controls}},
+        controls,
+        f"{prob.name}: {case.methods[0]}, dt = {case.figure_dt:g} s against the exact controls",
+        f"NUM ({case.methods[0]})",
+    )
+    figs.append(
+        (
+            f"fig/beyond_{case.name}_controls.png",
+            f"Controls by {case.methods[0]} at dt = {case.figure_dt:g} s (markers) against the exact inverse (line). {case.what}",
+            [f"csv/beyond_{case.name}_ref.csv", f"csv/beyond_{case.name}_{case.methods[0]}.csv"],
+        )
+    )
+    _plot(root / "fig" / f"beyond_{case.name}_motion.png", fine, ref, None, coords, f"{prob.name}: the motion of every coordinate (exact)", "")
+    figs.append(
+        (
+            f"fig/beyond_{case.name}_motion.png",
+            "Snapshot of the maneuver: every coordinate of the exact solution against time; the prescribed output moves "
+            "rest to rest, the others follow from the servo constraints and their hidden constraints.",
+            [f"csv/beyond_{case.name}_ref.csv"],
+        )
+    )
+    table = []
+    for m in case.methods:
+        errs = [max(servodae.solve(prob, m, dt=dt).errors()[c] for c in controls) for dt in case.dts]
+        table.append({"method": m, "dts": list(case.dts), "errors": errs, "order": _order(case.dts, errs)})
+        write_csv(root / "csv" / f"beyond_{case.name}_convergence_{m}.csv", {"dt": np.array(case.dts), "max_control_error": np.array(errs)})
+    exact = servodae.solve(prob, "flat", dt=case.figure_dt / 5)
+    check = servodae.verify(exact)
+    return {
+        "intro": f"{prob.name}: {structure}. {case.what}",
+        "figures": figs,
+        "table": table,
+        "check": float(check.max_deviation),
+    }

@@ -152,3 +152,90 @@ def test_csv_columns_of_unequal_length_write_nothing(tmp_path):
     with pytest.raises(ValueError, match="one-dimensional"):
         write_csv(tmp_path / "bad.csv", {"t": np.zeros((2, 2))})
     assert list(tmp_path.iterdir()) == []
+
+
+# -- errors name the target, never the temporary ------------------------------------------
+def test_unwritable_directory_names_the_target_not_a_temporary(tmp_path, monkeypatch):
+    import tempfile
+
+    def refuse(*args, dir=None, prefix="", suffix="", **kw):
+        name = os.path.join(dir, f"{prefix}abcdefgh{suffix}")
+        raise PermissionError(13, "Permission denied", name)
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(PermissionError) as err:
+        write_text(tmp_path / "out.csv", "x")
+    assert err.value.filename == str(tmp_path / "out.csv")
+    assert TEMP_MARK not in str(err.value) and str(tmp_path) in str(err.value)
+
+
+def test_error_inside_the_block_about_the_temporary_names_the_target(tmp_path):
+    target = tmp_path / "plot.png"
+    with pytest.raises(OSError) as err:
+        with atomic_path(target) as tmp:
+            (target / "inside").mkdir(parents=True)  # the rename onto a non-empty directory fails
+    assert TEMP_MARK not in str(err.value)
+    assert str(target) in str(err.value)
+
+
+# -- stale temporaries --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def dead_pid() -> int:
+    """The id of a process that has ended."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def _age(path, seconds: float) -> None:
+    t = os.stat(path).st_mtime - seconds
+    os.utime(path, (t, t))
+
+
+def test_temporaries_of_a_killed_writer_are_removed_by_the_next_write(tmp_path, dead_pid):
+    killed = tmp_path / f".big{TEMP_MARK}{dead_pid}-k1lled9x.tmp.csv"
+    killed.write_text("half of the rows")
+    legacy_old = tmp_path / f".big{TEMP_MARK}0ld5tyle.tmp.csv"  # servodae 0.1.0 names carry no pid
+    legacy_old.write_text("x")
+    _age(legacy_old, 120)
+    legacy_new = tmp_path / f".fresh{TEMP_MARK}n3wstyle.tmp.csv"
+    legacy_new.write_text("x")  # could be a writer of 0.1.0 that is still running
+    alive = tmp_path / f".other{TEMP_MARK}{os.getppid()}-l1ving9x.tmp.png"
+    alive.write_text("being written")
+    report_tmp = tmp_path / f".report{TEMP_MARK}{dead_pid}-r3port9x.tmp"
+    (report_tmp / "fig").mkdir(parents=True)
+    (report_tmp / "fig" / "a.png").write_bytes(b"png")
+    mine = tmp_path / f"notes{TEMP_MARK}keep.tmp"  # not hidden: not servodae's naming
+    mine.write_text("keep")
+    (tmp_path / "big.csv").write_text("old")
+    write_text(tmp_path / "big.csv", "new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["big.csv", legacy_new.name, alive.name, mine.name])
+    assert (tmp_path / "big.csv").read_text() == "new"
+
+
+def test_a_swap_cut_between_its_renames_is_undone(tmp_path, dead_pid):
+    aside = tmp_path / f".report{TEMP_MARK}{dead_pid}-sw4pped.old"
+    aside.mkdir()
+    (aside / "index.html").write_text("the old report")
+    with atomic_path(tmp_path / "other.txt") as tmp:
+        tmp.write_text("x")
+    assert (tmp_path / "report" / "index.html").read_text() == "the old report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other.txt", "report"]
+
+
+def test_directory_check_before_the_swap_keeps_the_old_one(tmp_path):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "index.html").write_text("old")
+
+    def refuse(path):
+        raise FileExistsError(f"{path} changed")
+
+    with pytest.raises(FileExistsError):
+        with atomic_directory(out, check=refuse) as tmp:
+            (tmp / "index.html").write_text("new")
+    assert (out / "index.html").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["report"]

@@ -8,12 +8,16 @@ and its one CSV writer.
 * :func:`write_csv` -- named columns as CSV, to a file (atomically) or to an
   open stream.
 
-Temporaries are hidden and carry servodae's mark,
-``.<stem>.servodae-<random>.tmp<suffix>``, in the target's own directory (so
-the final ``os.replace`` is a rename on one file system).  The target's
-suffix comes last because some writers choose the format by it (Pillow's
-GIF, ffmpeg).  Finished files get the mode of a normally created file
-(``0o666`` less the umask), not the ``0o600`` of :func:`tempfile.mkstemp`.
+Temporaries are hidden and carry servodae's mark and the writer's process
+id, ``.<stem>.servodae-<pid>-<random>.tmp<suffix>``, in the target's own
+directory (so the final ``os.replace`` is a rename on one file system).  The
+target's suffix comes last because some writers choose the format by it
+(Pillow's GIF, ffmpeg).  Finished files get the mode of a normally created
+file (``0o666`` less the umask), not the ``0o600`` of :func:`tempfile.mkstemp`.
+
+A process killed with SIGKILL cannot remove its temporaries; the next write
+into the same directory does (:func:`remove_stale_temporaries`: those whose
+process is gone).  Errors name the target, never the temporary.
 
 Examples
 --------
@@ -29,19 +33,32 @@ t,F_t,note
 from __future__ import annotations
 
 import contextlib
+import errno
 import numbers
 import os
+import re
 import shutil
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_directory", "write_text", "write_csv", "TEMP_MARK"]
+__all__ = ["atomic_path", "atomic_directory", "write_text", "write_csv", "remove_stale_temporaries", "TEMP_MARK"]
 
 #: Part of the name of every temporary file or directory servodae writes.
 TEMP_MARK = ".servodae-"
+
+#: ``.<name>.servodae-[<pid>-]<random>.tmp<suffix>`` or ``....old`` (the
+#: previous directory during a swap); names without a pid are of servodae
+#: 0.1.0 and count as stale after :data:`STALE_AFTER` seconds.
+_TEMP_NAME = re.compile(r"^\.(?P<name>.*)" + re.escape(TEMP_MARK) + r"(?:(?P<pid>\d+)-)?[A-Za-z0-9_]{6,}\.(?P<kind>tmp|old)")
+
+#: Age in seconds after which a temporary without a process id is stale,
+#: and one whose process id is alive is taken for a reused id.
+STALE_AFTER = 60.0
+_REUSED_PID_AFTER = 24 * 3600.0
 
 
 def _umask() -> int:
@@ -58,7 +75,8 @@ def atomic_path(path) -> Iterator[Path]:
     starts).  When the block returns, the file gets the usual mode and
     replaces ``path`` in one rename; on any exception (``KeyboardInterrupt``
     included) it is removed and ``path`` is left as it was.  Missing parent
-    directories are created.
+    directories are created, and stale temporaries in the parent removed
+    (:func:`remove_stale_temporaries`).
 
     Parameters
     ----------
@@ -68,42 +86,75 @@ def atomic_path(path) -> Iterator[Path]:
     Yields
     ------
     Path
-        ``<dir>/.<stem>.servodae-<random>.tmp<suffix>``.
+        ``<dir>/.<stem>.servodae-<pid>-<random>.tmp<suffix>``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}{TEMP_MARK}", suffix=f".tmp{path.suffix}")
+    with _naming(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path.parent)
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=_prefix(path.stem), suffix=f".tmp{path.suffix}")
     os.close(fd)
     tmp = Path(name)
     try:
-        yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        with _naming(path):
+            yield tmp
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
 
 
+def _prefix(name: str) -> str:
+    return f".{name}{TEMP_MARK}{os.getpid()}-"
+
+
 @contextlib.contextmanager
-def atomic_directory(path) -> Iterator[Path]:
+def _naming(path: Path):
+    """Make an :class:`OSError` about a temporary name ``path`` instead: the
+    user never heard of the temporary."""
+    try:
+        yield
+    except OSError as e:
+        if any(isinstance(f, str) and TEMP_MARK in os.path.basename(f) for f in (e.filename, e.filename2)):
+            if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+                e.strerror = f"{e.strerror} (cannot write in {path.parent})"
+            e.filename, e.filename2 = str(path), None
+        raise
+
+
+@contextlib.contextmanager
+def atomic_directory(path, check=None) -> Iterator[Path]:
     """Yield an empty temporary directory next to ``path``; it becomes
     ``path`` on success and is removed on failure.
 
     An existing ``path`` is moved aside first and deleted after the swap, so
     at every moment ``path`` is either the old directory or the new one
-    (apart from the instant between the two renames).  Whether an existing
-    directory may be replaced at all is for the caller to decide beforehand.
+    (apart from the instant between the two renames; a process killed just
+    there leaves the old directory aside, and the next write puts it back).
+
+    Parameters
+    ----------
+    path : path-like
+        The target directory.
+    check : callable, optional
+        ``check(path)`` is called on an existing ``path`` just before it is
+        replaced (the block may have run for minutes): raise to keep it.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}{TEMP_MARK}", suffix=".tmp"))
+    with _naming(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path.parent)
+        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=_prefix(path.name), suffix=".tmp"))
     try:
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         old = None
         if path.exists():
-            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}{TEMP_MARK}", suffix=".old"))
+            if check is not None:
+                check(path)
+            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=_prefix(path.name), suffix=".old"))
             os.rmdir(old)
             os.replace(path, old)
         os.replace(tmp, path)
@@ -112,6 +163,64 @@ def atomic_directory(path) -> Iterator[Path]:
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def remove_stale_temporaries(directory) -> list[Path]:
+    """Remove the temporaries of servodae's naming in ``directory`` that no
+    running writer owns; returns what was removed.
+
+    A temporary is stale when its process is gone (or when it carries no
+    process id and is older than :data:`STALE_AFTER` seconds).  A directory
+    put aside during a swap (``.<name>.servodae-<pid>-<random>.old``) is
+    moved back to ``<name>`` when that is missing: the swap was cut between
+    its two renames.  Other files are never touched.
+    """
+    directory = Path(directory)
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    now = time.time()
+    for entry in entries:
+        m = _TEMP_NAME.match(entry.name)
+        if m is None or not _is_stale(m.group("pid"), entry, now):
+            continue
+        p = Path(entry.path)
+        with contextlib.suppress(OSError):
+            if m.group("kind") == "old" and entry.is_dir(follow_symlinks=False):
+                target = directory / m.group("name")
+                if not os.path.lexists(target):
+                    os.replace(p, target)
+                    continue
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(p)
+            else:
+                os.unlink(p)
+            removed.append(p)
+    return removed
+
+
+def _is_stale(pid: str | None, entry: os.DirEntry, now: float) -> bool:
+    try:
+        age = now - entry.stat(follow_symlinks=False).st_mtime
+    except OSError:
+        return False
+    if pid is None:
+        return age > STALE_AFTER
+    if int(pid) == os.getpid():
+        return False
+    return not _alive(int(pid)) or age > _REUSED_PID_AFTER
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # another user's process (or an id we cannot test): keep
+    return True
 
 
 def write_text(path, text: str) -> Path:

@@ -258,12 +258,66 @@ def test_reproduce_quick(tmp_path):
     ref = read_csv(out / "csv" / "planar_ref.csv")
     assert ref["M_w"][0] == pytest.approx(PLANAR_AT_REST_MW, abs=1e-8)
     assert "[" in res.stderr and "/" in res.stderr  # the progress bar
+    # the manifest lists every file the report wrote
+    manifest = (out / ".servodae-report").read_text().splitlines()
+    assert manifest[0] == "written by servodae reproduce"
+    assert {"index.html", "fig/planar_snapshots.png", "anim/planar_maneuver.gif", "csv/planar_ref.csv"} <= set(manifest[1:])
+    # a file of the user's beside the report: the report is not replaced (issue 12, item 6)
+    (out / "mynotes.txt").write_text("keep me")
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    line = assert_user_error(run_here("reproduce", "--quick", "--no-progress", "--out", str(out)), "did not write", "mynotes.txt")
+    assert "--out" in line
+    assert (out / "mynotes.txt").read_text() == "keep me"
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
     # a directory that is not a report is never replaced
     other = tmp_path / "mine"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
-    assert_user_error(run("reproduce", "--quick", "--no-progress", "--out", str(other)), "not a servodae report")
+    assert_user_error(run_here("reproduce", "--quick", "--no-progress", "--out", str(other)), "not a servodae report", "notes.txt")
     assert (other / "notes.txt").read_text() == "keep me"
+
+
+def _old_report(root: Path, marker: str) -> Path:
+    out = root / "report"
+    (out / "fig").mkdir(parents=True)
+    (out / "csv").mkdir()
+    (out / "index.html").write_text("<html>old</html>")
+    (out / "fig" / "planar_snapshots.png").write_bytes(b"png")
+    (out / "csv" / "planar_ref.csv").write_text("t\n0\n")
+    (out / ".servodae-report").write_text(marker)
+    return out
+
+
+@pytest.mark.parametrize(
+    "marker",
+    [
+        "written by servodae reproduce\nindex.html\nfig/planar_snapshots.png\ncsv/planar_ref.csv\n",
+        "written by servodae reproduce\n",  # servodae 0.1.0: no list, the report's layout
+    ],
+    ids=["manifest", "0.1.0 marker"],
+)
+@pytest.mark.parametrize("where", ["mynotes.txt", "fig/mynotes.txt", "csv/notes.py"])
+def test_reproduce_never_deletes_a_file_it_did_not_write(tmp_path, marker, where):
+    """Issue 12, item 6: ``reproduce --out DIR`` deleted a ``mynotes.txt``
+    beside (or inside) an old report; it is refused before any work."""
+    from servodae.report.html import reproduce
+
+    out = _old_report(tmp_path, marker)
+    (out / where).write_text("keep me")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    with pytest.raises(FileExistsError, match="did not write") as err:
+        reproduce(out, quick=True, progress=False)
+    assert where in str(err.value)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_an_old_report_alone_may_be_replaced(tmp_path):
+    from servodae.report.html import _foreign_files
+
+    assert _foreign_files(_old_report(tmp_path / "a", "written by servodae reproduce\n")) == []
+    listed = _old_report(tmp_path / "b", "written by servodae reproduce\nindex.html\nfig/planar_snapshots.png\n")
+    assert _foreign_files(listed) == ["csv/planar_ref.csv"]  # not in its manifest
 
 
 def test_infeasible_maneuver_is_refused_with_one_line_and_no_csv(tmp_path):

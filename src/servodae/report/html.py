@@ -36,6 +36,7 @@ import dataclasses
 import html
 import os
 import platform
+import re
 import shutil
 import sys
 import time
@@ -50,9 +51,13 @@ from .presentation import Study, presentation_of
 
 __all__ = ["reproduce", "fit_order", "Progress", "studies", "relative_errors"]
 
-#: File that marks a directory as a servodae report (so that ``reproduce``
-#: never replaces a directory it did not write).
+#: The report's manifest: its first line marks the directory as a servodae
+#: report, the others list every file the report wrote, so that
+#: ``reproduce`` never replaces a directory holding anything else.
 MARKER = ".servodae-report"
+_MANIFEST_HEAD = "written by servodae reproduce"
+#: What a report of servodae 0.1.0 (a marker without a list) held.
+_LEGACY_LAYOUT = re.compile(r"(index\.html|fig/[^/]+\.png|anim/[^/]+\.(gif|mp4)|csv/[^/]+\.(csv|txt))")
 
 GROUPS = (
     ("controls", "controls u"),
@@ -673,11 +678,44 @@ class _Builder:
             parts.extend(s.html)
         parts.append("</body></html>")
         write_text(self.root / "index.html", "\n".join(parts))
-        write_text(self.root / MARKER, "written by servodae reproduce\n")
+        # written last: a report without it is not finished
+        write_text(self.root / MARKER, "\n".join([_MANIFEST_HEAD, *_files_in(self.root)]) + "\n")
 
 
-def _is_report_dir(path: Path) -> bool:
-    return path.is_dir() and ((path / MARKER).exists() or not any(path.iterdir()))
+def _files_in(root: Path) -> list[str]:
+    """Every file (or link) under ``root`` as a relative POSIX path, sorted."""
+    out = []
+    for folder, dirs, files in os.walk(root):
+        rel = Path(folder).relative_to(root)
+        links = [d for d in dirs if os.path.islink(os.path.join(folder, d))]
+        out += [(rel / f).as_posix() for f in files + links]
+    return sorted(out)
+
+
+def _foreign_files(path: Path) -> list[str]:
+    """The files in directory ``path`` that ``reproduce`` did not write
+    (by the manifest :data:`MARKER`); all of them when there is none."""
+    listed: set[str] | None = set()
+    with contextlib.suppress(OSError):
+        lines = (path / MARKER).read_text(encoding="utf-8", errors="replace").splitlines()
+        if lines and lines[0].strip() == _MANIFEST_HEAD:
+            listed = set(lines[1:]) if len(lines) > 1 else None
+    files = [f for f in _files_in(path) if f != MARKER]
+    if listed is None:  # a report of servodae 0.1.0
+        return [f for f in files if not _LEGACY_LAYOUT.fullmatch(f)]
+    return [f for f in files if f not in listed]
+
+
+def _check_replaceable(out: Path) -> None:
+    """Refuse to replace ``out`` unless it is empty or holds only what
+    ``reproduce`` wrote there."""
+    if not out.is_dir():
+        raise FileExistsError(f"{out} exists and is not a directory; choose a new or empty directory for --out")
+    foreign = _foreign_files(out)
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        what = "holds files that servodae reproduce did not write" if (out / MARKER).exists() else f"is not a servodae report (no {MARKER} manifest)"
+        raise FileExistsError(f"{out} {what}: {shown}; move them elsewhere, or choose a new or empty directory for --out")
 
 
 def reproduce(out="report", *, quick: bool = False, progress: bool = True, stream=None) -> tuple[Path, float]:
@@ -686,8 +724,9 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
     Parameters
     ----------
     out : path-like
-        Report directory; created, or replaced if it holds an earlier report
-        (or is empty).  Any other existing directory is refused.
+        Report directory; created, or replaced if it is empty or holds only
+        an earlier report (the files its manifest lists).  A directory with
+        any other file is refused, and nothing in it is touched.
     quick : bool
         A small subset (planar crane, two methods, three step sizes) for
         tests and smoke checks.
@@ -701,15 +740,13 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
     Raises
     ------
     FileExistsError
-        If ``out`` exists and is not a servodae report or empty directory.
+        If ``out`` exists and holds a file that is not of an earlier report.
     """
     out = Path(out)
-    if out.exists() and not _is_report_dir(out):
-        raise FileExistsError(
-            f"{out} exists and is not a servodae report (no {MARKER} file); choose a new or empty directory for --out"
-        )
+    if os.path.lexists(out):
+        _check_replaceable(out)
     t_start = time.perf_counter()
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, check=_check_replaceable) as tmp:
         builder = _Builder(tmp, quick, None)
         tasks = builder.tasks()
         bar = Progress(len(tasks) + 1, stream=stream, enabled=progress)

@@ -328,3 +328,113 @@ def test_infeasible_maneuver_is_refused_with_one_line_and_no_csv(tmp_path):
     assert len(lines) == 1 and "Traceback" not in res.stderr
     assert "cable" in lines[0] and "t = 0.09" in lines[0]
     assert not out.exists()
+
+
+# -- unbounded work is refused before it starts (issue 12, item 9) --------------------------
+def _limited(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    """``run`` with the address space capped at 6 GB: a run that tries to
+    allocate what the estimate refuses fails fast instead of swapping."""
+    import resource
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (6 * 2**30, 6 * 2**30))
+
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-m", "servodae", *args], capture_output=True, text=True, env=env, timeout=timeout, preexec_fn=cap
+    )
+
+
+@pytest.mark.parametrize(
+    "args, estimate",
+    [
+        (("solve", "planar", "--dt", "1e-7"), "3e+07 steps"),
+        (("solve", "planar", "--t-end", "1e6"), "1e+08 steps"),
+        (("solve", "planar", "--method", "flat", "--duration", "1e6"), "1e+08 steps"),
+        (("solve", "rotary", "--method", "flat", "--dt", "1e-300"), "steps"),
+        (("animate", "planar", "--method", "be-redundant", "--dt", "1e-7", "--out", "never.gif"), "3e+07 steps"),
+    ],
+)
+def test_unbounded_work_is_refused_with_its_estimate(tmp_path, args, estimate):
+    res = _limited(*args)
+    line = assert_user_error(res, estimate, "GB", "limits 2 GB", "choose --dt")
+    assert "Traceback" not in res.stderr and "MemoryError" not in line
+    assert not list(tmp_path.iterdir())
+
+
+def test_memory_limit_can_be_raised(monkeypatch):
+    monkeypatch.setenv("SERVODAE_MEMORY_LIMIT", "1000")
+    from servodae.cli.main import _check_budget
+
+    _check_budget(__import__("servodae").models.planar(), 1e-7, None)  # 38 GB < 1000 GB: accepted
+    monkeypatch.setenv("SERVODAE_MEMORY_LIMIT", "lots")
+    assert_user_error(run_here("solve", "planar", "--dt", "1e-7"), "SERVODAE_MEMORY_LIMIT")
+
+
+def test_infinite_end_time_is_a_usage_error():
+    for value in ("inf", "-inf", "nan"):
+        assert_user_error(run_here("solve", "planar", "--t-end", value), "--t-end", "finite")
+
+
+def test_animation_frames_are_capped_with_the_estimate(tmp_path):
+    gif = tmp_path / "many.gif"
+    res = run("animate", "planar", "--out", str(gif), "--fps", "1000", "--frames", "100000", timeout=60)
+    assert_user_error(res, "3e+03 frames", "at most 1000", "--frames 1000")
+    assert not gif.exists()
+
+
+# -- messages: the user's file, the user's options (issue 12, item 11) ----------------------
+def test_plot_to_stdout_is_refused_by_name():
+    line = assert_user_error(run_here("solve", "planar", "--method", "flat", "--plot", "-"), "--plot", "stdout", ".png")
+    assert "tmp" not in line
+
+
+def test_out_and_plot_naming_one_file_are_refused(tmp_path):
+    target = tmp_path / "x.png"
+    for same in (str(target), str(tmp_path / "." / "x.png")):
+        res = run_here("solve", "planar", "--method", "flat", "--out", str(target), "--plot", same)
+        assert_user_error(res, "--out", "--plot", "different files")
+    assert not list(tmp_path.iterdir())
+
+
+def test_unwritable_output_names_the_users_file(tmp_path, monkeypatch):
+    import tempfile
+
+    real = tempfile.mkstemp
+
+    def mkstemp(*args, dir=None, prefix="", suffix="", **kw):  # a read-only directory (the tests may run as root)
+        if dir is not None and Path(dir) == tmp_path:
+            raise PermissionError(13, "Permission denied", os.path.join(dir, f"{prefix}abcdefgh{suffix}"))
+        return real(*args, dir=dir, prefix=prefix, suffix=suffix, **kw)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    out = tmp_path / "result.csv"
+    line = assert_user_error(run_here("solve", "planar", "--method", "flat", "--dt", "0.5", "--out", str(out)), "result.csv")
+    assert ".servodae-" not in line and "tmp" not in line.replace(str(tmp_path), "")
+
+
+def test_method_list_keeps_names_and_descriptions_apart():
+    import re
+
+    from servodae.solving import METHOD_SPECS
+
+    res = run_here("solve", "--help")
+    assert res.returncode == 0
+    for name in METHOD_SPECS:
+        assert re.search(rf"^  {re.escape(name)} {{2,}}\S", res.stdout, re.M), (name, res.stdout)
+
+
+def test_overflowing_coordinates_give_one_line_and_no_warnings():
+    res = run_here("solve", "planar", "--from", "1e308,-4", "--to", "-1e308,-4")
+    line = assert_user_error(res, "--duration")
+    assert "RuntimeWarning" not in res.stderr and "coefficients" not in line.split(";")[-1]
+
+
+def test_singular_start_advises_what_the_command_line_can_do(tmp_path):
+    line = assert_user_error(run_here("solve", "planar", "--method", "flat", "--from", "0,0"), "--from")
+    assert "initial_guess" not in line
+    line = assert_user_error(run_here("solve", "rotary", "--method", "flat", "--from", "0,0,-4"), "--from")
+    model = tmp_path / "mine.py"
+    model.write_text(USER_MODEL.replace("rest_to_rest([0, -3]", "rest_to_rest([0, 0]").replace('"l": 3.0', '"l": 0.0').replace('"z": -3.0', '"z": 0.0'))
+    line = assert_user_error(run_here("solve", str(model), "--method", "flat"), "initial_guess in problem()", str(model))
+    assert "pass another" not in line

@@ -14,11 +14,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import inspect
+import math
 import os
 import re
+import signal
 import sys
 import textwrap
 import types
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -26,6 +29,22 @@ __all__ = ["main", "build_parser", "load_model", "UserError"]
 
 PROG = "servodae"
 EXIT_USAGE = 2
+
+#: Refuse a run whose results would need more memory than this (bytes); the
+#: environment variable ``SERVODAE_MEMORY_LIMIT`` (in GB) overrides it.
+MEMORY_LIMIT = 2e9
+#: Peak memory of a run over its output arrays (the solution, the flat
+#: reference beside it, the jets and the work arrays; measured 5 to 10 for
+#: the catalogue models and every method).
+MEMORY_PER_OUTPUT = 10
+#: Upper bound of the run time per step and unknown in s (measured: up to
+#: 3.5 us for Radau IIA on the index-5 form).
+SECONDS_PER_UNKNOWN = 4e-6
+#: Refuse a run estimated to take longer than this (s).
+TIME_LIMIT = 3600.0
+#: At most this many animation frames (each takes ~0.11 s and ~0.8 MB).
+MAX_FRAMES = 1000
+SECONDS_PER_FRAME, BYTES_PER_FRAME = 0.11, 0.8e6
 
 
 class UserError(Exception):
@@ -46,6 +65,19 @@ def _positive_float(what: str):
     return parse
 
 
+def _finite_float(what: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{what} must be a finite number, got {text}")
+        return v
+
+    return parse
+
+
 def _number_list(text: str) -> tuple[float, ...]:
     try:
         vals = tuple(float(v) for v in text.replace(" ", "").split(","))
@@ -56,14 +88,18 @@ def _number_list(text: str) -> tuple[float, ...]:
     return vals
 
 
+#: Options whose value may start with a minus sign.
+_NUMERIC_OPTIONS = ("--from", "--to", "--t-end", "--dt", "--duration", "--fps", "--frames")
+
+
 def _join_negative_values(argv: list[str]) -> list[str]:
     """``--to -2,2,-2`` -> ``--to=-2,2,-2``: argparse would take ``-2,2,-2``
-    for an option."""
+    (or ``-1e-3``, ``-inf``) for an option."""
     out: list[str] = []
     i = 0
     while i < len(argv):
         a = argv[i]
-        if a in ("--from", "--to") and i + 1 < len(argv) and re.match(r"^-[\d.]", argv[i + 1]):
+        if a in _NUMERIC_OPTIONS and i + 1 < len(argv) and re.match(r"^-(?:[\d.]|inf|nan)", argv[i + 1], re.I):
             out.append(f"{a}={argv[i + 1]}")
             i += 2
             continue
@@ -243,16 +279,109 @@ def _one_line(e: BaseException) -> str:
 
 # -- output helpers ----------------------------------------------------------------------
 def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None = None) -> None:
-    if path is None or path == "-":
+    """Refuse an output path that cannot be written, before any work; remove
+    stale temporaries of an earlier, killed run from its directory."""
+    from ..io import remove_stale_temporaries
+
+    if path is None:
         return
+    if path == "-":
+        if suffixes is None:
+            return
+        raise UserError(f"{option} -: a plot cannot go to stdout; give a file name ending in {', '.join(suffixes[:-1])} or {suffixes[-1]}")
     p = Path(path)
     if p.is_dir():
         raise UserError(f"{option} {path} is a directory; give a file name")
     if suffixes is not None and p.suffix.lower() not in suffixes:
         raise UserError(f"{option} {path}: unsupported file type; use a name ending in {', '.join(suffixes)}")
     parent = p.parent if str(p.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise UserError(f"{option} {path}: {parent} is not a directory")
     if parent.exists() and not os.access(parent, os.W_OK):
         raise UserError(f"{option} {path}: directory {parent} is not writable")
+    remove_stale_temporaries(parent)
+
+
+def _check_distinct(*outputs: tuple[str, str | None]) -> None:
+    """Refuse two output options naming one file (the second would replace
+    the first)."""
+    seen: dict[str, str] = {}
+    for option, path in outputs:
+        if path is None or path == "-":
+            continue
+        key = os.path.normcase(os.path.realpath(path))
+        if key in seen:
+            raise UserError(f"{seen[key]} and {option} both name {path}; give them different files")
+        seen[key] = option
+
+
+def _memory_limit() -> float:
+    text = os.environ.get("SERVODAE_MEMORY_LIMIT")
+    if not text:
+        return MEMORY_LIMIT
+    try:
+        gb = float(text)
+    except ValueError:
+        gb = float("nan")
+    if not (gb > 0 and math.isfinite(gb)):
+        raise UserError(f"SERVODAE_MEMORY_LIMIT={text!r} must be a positive number of GB")
+    return gb * 1e9
+
+
+def _size(nbytes: float) -> str:
+    return f"{nbytes / 1e9:.3g} GB" if nbytes >= 1e8 else f"{nbytes / 1e6:.3g} MB"
+
+
+def _time(seconds: float) -> str:
+    if seconds >= 3600:
+        return f"{seconds / 3600:.3g} h"
+    return f"{seconds / 60:.3g} min" if seconds >= 60 else f"{seconds:.2g} s"
+
+
+def _unknowns(crane) -> int:
+    """Columns of a solution: t, crane and load coordinates and their
+    velocities, controls, multipliers, and the dummy derivatives of the crane
+    coordinates (exact for the catalogue models)."""
+    n_p, n_x = len(crane.p), len(crane.x)
+    return 1 + 2 * (n_p + n_x) + len(crane.u) + len(crane.lam) + 2 * n_p
+
+
+def _check_budget(crane, dt: float, t_end: float | None) -> None:
+    """Refuse, before any work, a grid whose results would not fit in
+    :data:`MEMORY_LIMIT` or whose run would exceed :data:`TIME_LIMIT`: the
+    estimate is steps x unknowns x 8 bytes x :data:`MEMORY_PER_OUTPUT`, and
+    steps x unknowns x :data:`SECONDS_PER_UNKNOWN`."""
+    ref = crane.reference
+    span = (ref.tf if t_end is None else t_end) - ref.t0
+    if not span > 0:
+        return  # the library says what is wrong with t_end
+    steps = span / dt
+    n = _unknowns(crane)
+    per_step_bytes, per_step_s = n * 8.0 * MEMORY_PER_OUTPUT, n * SECONDS_PER_UNKNOWN
+    limit = _memory_limit()
+    need, secs = (steps + 1) * per_step_bytes, steps * per_step_s
+    if need <= limit and secs <= TIME_LIMIT:
+        return
+    max_steps = max(1.0, min(limit / per_step_bytes, TIME_LIMIT / per_step_s))
+    raise UserError(
+        f"{span:g} s at --dt {dt:g} s is {steps:.3g} steps of {n} unknowns: about {_size(need)} of memory and {_time(secs)} "
+        f"(limits {_size(limit)}, {_time(TIME_LIMIT)}; at most {max_steps:.3g} steps); choose --dt {span / max_steps:.2g} "
+        "or larger, or a shorter --t-end or --duration (SERVODAE_MEMORY_LIMIT=GB raises the memory limit)"
+    )
+
+
+def _check_frames(crane, fps: int, frames: int) -> None:
+    """Refuse an animation of more than :data:`MAX_FRAMES` frames, with its
+    cost (the frame count as :func:`~servodae.report.plotting.animate`
+    chooses it)."""
+    ref = crane.reference
+    n = min(max((ref.tf - ref.t0) * fps, 2), frames)
+    if n <= MAX_FRAMES:
+        return
+    raise UserError(
+        f"--frames {frames} at --fps {fps} over {ref.tf - ref.t0:g} s gives {n:.3g} frames: about {_time(n * SECONDS_PER_FRAME)} "
+        f"and {_size(n * BYTES_PER_FRAME)} to draw; at most {MAX_FRAMES}: choose --frames {MAX_FRAMES} or fewer"
+    )
 
 
 def _fmt_err(crane, name: str, v: float, table=None) -> str:
@@ -264,8 +393,10 @@ def _fmt_err(crane, name: str, v: float, table=None) -> str:
 
 # -- subcommands -------------------------------------------------------------------------
 def cmd_reproduce(args) -> int:
+    from ..io import remove_stale_temporaries
     from ..report.html import reproduce
 
+    remove_stale_temporaries(Path(args.out).parent)
     index, seconds = reproduce(args.out, quick=args.quick, progress=not args.no_progress)
     print(f"wrote {index} in {seconds:.1f} s; open it in a browser")
     return 0
@@ -281,8 +412,10 @@ def cmd_solve(args) -> int:
         raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
     _check_output(args.out, "--out")
     _check_output(args.plot, "--plot", (".png", ".svg", ".pdf"))
+    _check_distinct(("--out", args.out), ("--plot", args.plot))
     from ..verification import verify
     crane = _model_from_args(args)
+    _check_budget(crane, args.dt, args.t_end)
     _check_feasibility(crane)
     sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end)
     to_stdout = args.out == "-"
@@ -393,6 +526,9 @@ def cmd_animate(args) -> int:
     if args.method not in METHOD_SPECS:
         raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)}")
     crane = _model_from_args(args)
+    _check_frames(crane, args.fps, args.frames)
+    if args.method != "flat":
+        _check_budget(crane, args.dt, None)
     _check_feasibility(crane)
     if args.method == "flat":
         ref = crane.reference
@@ -478,8 +614,10 @@ def _methods_epilog() -> str:
     from ..solving import METHOD_SPECS
 
     lines = ["methods (--method):"]
+    width = max(map(len, METHOD_SPECS)) + 2  # a name and its description never run together
     for name, spec in METHOD_SPECS.items():
-        lines += textwrap.wrap(spec.description, width=72, initial_indent=f"  {name:<14}", subsequent_indent=" " * 16)
+        indent = " " * (2 + width)
+        lines += textwrap.wrap(spec.description, width=max(72, len(indent) + 40), initial_indent=f"  {name:<{width}}", subsequent_indent=indent)
     return "\n".join(lines)
 
 
@@ -522,7 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", help=MODEL_HELP)
     p.add_argument("--method", default="be-redundant", metavar="M", help="solution method, see the list below (default: be-redundant)")
     p.add_argument("--dt", type=_positive_float("--dt"), default=0.01, metavar="DT", help="step size in s; for flat the output spacing (default: 0.01)")
-    p.add_argument("--t-end", type=float, default=None, metavar="T", help="end time in s, a multiple of DT after the start (default: end of the maneuver)")
+    p.add_argument("--t-end", type=_finite_float("--t-end"), default=None, metavar="T", help="end time in s, a multiple of DT after the start (default: end of the maneuver)")
     p.add_argument("--out", metavar="FILE.csv", help="write all quantities as CSV ('-' prints them to stdout)")
     p.add_argument("--plot", metavar="FILE.png", help="plot controls and crane coordinates, NUM (markers) against REF (line); .png, .svg or .pdf")
     p.add_argument("--verify", action="store_true", help="drive a forward simulation with the computed controls and print the max deviation of the load from its path")
@@ -576,8 +714,95 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised like Ctrl-C so that every atomic writer
+    removes its temporary on the way out."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated(signum)
+
+
+@contextlib.contextmanager
+def _termination_as_interrupt():
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is None:
+            continue
+        try:
+            previous[sig] = signal.signal(sig, _raise_terminated)
+        except ValueError:  # not the main thread: leave the signals alone
+            break
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+#: Library advice that names a Python argument, in terms of the command
+#: line: (phrase, advice for a catalogue model, advice for a model file).
+_CLI_ADVICE = (
+    (
+        "check the constraints, or pass another initial_guess",
+        "the {model} crane is singular at the start position (e.g. rope length 0: the load at the trolley); choose another --from",
+        "check the constraints, or change initial_guess in problem() of {model}",
+    ),
+    ("pass another initial_guess", "choose another --from", "change initial_guess in problem() of {model}"),
+    ("pass finite coefficients", "choose a longer --duration or --from and --to closer together", "check the reference in problem() of {model}"),
+)
+
+
+def _for_cli(message: str, args) -> str:
+    """``message`` with library advice replaced by what a user of the
+    command can do."""
+    model = getattr(args, "model", None)
+    if model is None:
+        return message
+    catalogue = model in _catalogue()
+    for phrase, for_catalogue, for_file in _CLI_ADVICE:
+        if phrase in message:
+            return message.replace(phrase, (for_catalogue if catalogue else for_file).format(model=model))
+    if catalogue and getattr(args, "start", None) is not None and message.endswith("(condition (16))"):
+        return f"{message}; the {model} crane is singular at the start position (e.g. the load at the trolley, or on the slewing axis of a rotary crane); choose another --from"
+    return message
+
+
+def _run(args) -> int:
+    from ..errors import ServoDAEError
+
+    try:
+        return int(args.func(args) or 0)
+    except _Terminated as e:
+        print(f"{PROG}: terminated ({signal.Signals(e.signum).name}); no output files were changed", file=sys.stderr)
+        return 128 + e.signum
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; no output files were changed", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader (e.g. `| head`) went away: stop quietly, as Unix tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+    except MemoryError:
+        print(f"{PROG} {args.command}: error: out of memory; choose a larger --dt or a shorter --t-end or --duration", file=sys.stderr)
+        return EXIT_USAGE
+    except (UserError, ServoDAEError, ValueError, KeyError, SyntaxError, OSError) as e:
+        print(f"{PROG} {args.command}: error: {_for_cli(_one_line(e), args)}", file=sys.stderr)
+        return EXIT_USAGE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``servodae`` command; returns the exit code."""
+    """Entry point of the ``servodae`` command; returns the exit code.
+
+    Warnings of the run are shown one line each after a successful run, and
+    dropped after an error, whose one line says what went wrong.
+    """
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -587,18 +812,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "fps", 1) <= 0 or getattr(args, "frames", 2) < 2:
         print(f"{PROG} {args.command}: error: --fps must be positive and --frames at least 2", file=sys.stderr)
         return EXIT_USAGE
-    from ..errors import ServoDAEError
-
-    try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; no output files were changed", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        # the reader (e.g. `| head`) went away: stop quietly, as Unix tools do
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 1
-    except (UserError, ServoDAEError, ValueError, KeyError, SyntaxError, OSError) as e:
-        print(f"{PROG} {args.command}: error: {_one_line(e)}", file=sys.stderr)
-        return EXIT_USAGE
+    with _termination_as_interrupt(), warnings.catch_warnings(record=True) as caught:
+        rc = _run(args)
+    if rc == 0:
+        shown = set()
+        for w in caught:
+            line = " ".join(str(w.message).split())
+            if line not in shown:
+                shown.add(line)
+                print(f"{PROG}: warning: {line}", file=sys.stderr)
+    return rc

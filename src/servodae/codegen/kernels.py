@@ -19,14 +19,30 @@ jets ``gam = (gamma, gamma', ..., gamma'''')`` and the parameter vector
 * ``_adm(y, gam, par, v)`` -- first violated admissibility condition or -1
   (``v`` a work array of length ``NCOND``, allocated once per loop);
 * ``_outputs(y, gam, par, o)`` -- derived quantities.
+
+The disk cache (:func:`cache_dir`) heals itself: every generated module
+ends with a line holding the SHA-256 of the text before it, written last
+(atomically, :func:`servodae.io.write_text`), and a module whose line is
+missing or does not match -- truncated, emptied, edited -- is removed and
+generated again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
+``*.nbc``) of a module; each repair is announced by one
+:class:`CacheWarning`.  A cache directory that cannot be written is replaced
+by a private temporary one, with a warning that says what to set.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import hashlib
 import importlib.util
 import os
+import pickle
+import shutil
 import sys
+import tempfile
+import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -39,7 +55,12 @@ from ..io import write_text
 from ..symbolic import DAE
 from ..symbolic import derivative, order_of, symbol
 
-__all__ = ["Kernels", "compile_dae", "cache_dir"]
+__all__ = ["Kernels", "compile_dae", "cache_dir", "CacheWarning"]
+
+
+class CacheWarning(RuntimeWarning):
+    """The kernel cache was repaired or replaced (the run goes on)."""
+
 
 _VERSION = "1"
 
@@ -64,11 +85,134 @@ class _Printer(PythonCodePrinter):
         return f"({float(expr.p)}/{float(expr.q)})"
 
 
+#: Configured cache directory -> the directory used (itself, or a fallback).
+_CACHE_DIRS: dict[Path, Path] = {}
+
+
 def cache_dir() -> Path:
-    """Where generated kernels live: ``$SERVODAE_CACHE`` or ``~/.cache/servodae``."""
-    d = Path(os.environ.get("SERVODAE_CACHE", Path.home() / ".cache" / "servodae"))
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+    """Where generated kernels live: ``$SERVODAE_CACHE`` or ``~/.cache/servodae``.
+
+    When that directory cannot be created or written, a private temporary
+    directory is used for the rest of the process (removed at exit), with a
+    :class:`CacheWarning` naming the directory and ``SERVODAE_CACHE``.
+    """
+    configured = Path(os.environ.get("SERVODAE_CACHE") or Path.home() / ".cache" / "servodae")
+    if configured not in _CACHE_DIRS:
+        problem = _unwritable(configured)
+        if problem is None:
+            _CACHE_DIRS[configured] = configured
+        else:
+            fallback = Path(tempfile.mkdtemp(prefix="servodae-cache-"))
+            atexit.register(shutil.rmtree, fallback, True)
+            warnings.warn(
+                f"kernel cache {configured} {problem}; using {fallback} for this run (compiled again each run): "
+                "set SERVODAE_CACHE to a writable directory",
+                CacheWarning,
+                stacklevel=2,
+            )
+            _CACHE_DIRS[configured] = fallback
+    return _CACHE_DIRS[configured]
+
+
+def _unwritable(d: Path) -> str | None:
+    """Why files cannot be created in ``d``, or ``None``."""
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        return f"cannot be created ({e.strerror})"
+    try:
+        fd, name = tempfile.mkstemp(dir=d, prefix=".servodae-probe-")
+    except OSError as e:
+        return f"is not writable ({e.strerror})"
+    os.close(fd)
+    os.unlink(name)
+    return None
+
+
+#: The last line of a generated module, before the SHA-256 of the text above it.
+_SEAL = "# end of servodae kernel module, sha256 "
+
+
+def _sealed(text: str) -> str:
+    return f"{text}{_SEAL}{hashlib.sha256(text.encode()).hexdigest()}\n"
+
+
+def _damage(path: Path) -> str | None:
+    """What is wrong with the cached module ``path``, or ``None``."""
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        return f"unreadable: {e.strerror}"
+    i = data.rfind(_SEAL.encode())
+    if i < 0:
+        return "empty" if not data.strip() else "truncated: no end line"
+    if data[i + len(_SEAL):].strip().decode(errors="replace") != hashlib.sha256(data[:i]).hexdigest():
+        return "its content does not match its SHA-256"
+    return None
+
+
+def _numba_files(path: Path) -> list[Path]:
+    return sorted((path.parent / "__pycache__").glob(f"{path.stem}.*.nb[ic]"))
+
+
+def _numba_damage(path: Path) -> str | None:
+    """The first Numba cache file of the imported module ``path`` that Numba
+    could not read (an index ``.nbi`` and the data ``.nbc`` it lists), or
+    ``None``."""
+    import numba
+
+    for nbi in (f for f in _numba_files(path) if f.suffix == ".nbi"):
+        at = nbi
+        try:
+            with open(nbi, "rb") as fh:
+                version = pickle.load(fh)
+                rest = fh.read()
+            if version != numba.__version__:
+                continue  # Numba ignores (and rewrites) another version's index
+            _stamp, overloads = pickle.loads(rest)
+            for name in overloads.values():
+                at = nbi.parent / name
+                if at.exists():
+                    pickle.loads(at.read_bytes())
+        except Exception:  # whatever garbled bytes make pickle raise
+            return at.name
+    return None
+
+
+def _check_entry(path: Path) -> bool:
+    """Whether the cached module ``path`` may be imported; a damaged one is
+    removed with its Numba files, with one :class:`CacheWarning`
+    (``False``: generate it again)."""
+    why = _damage(path)
+    if why is None:
+        return True
+    warnings.warn(f"kernel cache entry {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=3)
+    for f in [path, *_numba_files(path)]:
+        f.unlink(missing_ok=True)
+    return False
+
+
+def _check_numba_files(path: Path) -> None:
+    """Remove the Numba cache files of the imported module ``path`` when one
+    cannot be read (Numba compiles again), with one :class:`CacheWarning`.
+    Numba reads them only at a function's first call, after this.  Numba's
+    own temporaries of a killed process (``*.nbi.tmp.<uid>``) are removed
+    once they are older than a minute."""
+    from ..io import STALE_AFTER
+
+    for tmp in (path.parent / "__pycache__").glob(f"{path.stem}.*.nb[ic].tmp.*"):
+        with contextlib.suppress(OSError):
+            if time.time() - tmp.stat().st_mtime > STALE_AFTER:
+                tmp.unlink()
+    bad = _numba_damage(path)
+    if bad is not None:
+        warnings.warn(
+            f"Numba cache of {path.name} is damaged ({path.parent / '__pycache__' / bad} cannot be read); it is compiled again",
+            CacheWarning,
+            stacklevel=3,
+        )
+        for f in _numba_files(path):
+            f.unlink(missing_ok=True)
 
 
 def _function(
@@ -305,23 +449,39 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
     if key in _LOADED:
         return _LOADED[key]
     path = cache_dir() / f"k_{key}.py"
-    if not path.exists():
-        write_text(path, kernel_source(dae, outputs, cond_exprs))
-    return load_kernels(key, [n for n, _ in outputs], [n for n, _ in conditions])
+    if not (path.exists() and _check_entry(path)):
+        write_text(path, _sealed(kernel_source(dae, outputs, cond_exprs)))
+    return _import(key, path, [n for n, _ in outputs], [n for n, _ in conditions])
 
 
 def load_kernels(key: str, output_names, condition_names) -> Kernels:
-    """Import the generated module ``k_<key>.py`` from the cache."""
+    """Import the generated module ``k_<key>.py`` from the cache.
+
+    Raises
+    ------
+    OSError
+        If the module is missing, or was damaged (it is then removed, with a
+        :class:`CacheWarning`, so that :func:`compile_dae` writes it again).
+    """
     if key in _LOADED:
         return _LOADED[key]
     path = cache_dir() / f"k_{key}.py"
     if not path.exists():
         raise OSError(f"kernel module {path} is missing")
+    if not _check_entry(path):
+        raise OSError(f"kernel module {path} was damaged and is removed")
+    return _import(key, path, output_names, condition_names)
+
+
+def _import(key: str, path: Path, output_names, condition_names) -> Kernels:
     modname = f"servodae_kernels_{key}"
     spec = importlib.util.spec_from_file_location(modname, path)
     mod = importlib.util.module_from_spec(spec)
+    # compiled from the checked source, not through a .pyc (which is not checked)
+    code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
     sys.modules[modname] = mod
-    spec.loader.exec_module(mod)
+    exec(code, mod.__dict__)
+    _check_numba_files(path)  # their data refers to the module: import it first
     k = Kernels(mod, mod.N, mod.ND, tuple(output_names), tuple(condition_names), path, key)
     _LOADED[key] = k
     return k

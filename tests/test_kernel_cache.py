@@ -1,0 +1,178 @@
+"""The kernel cache heals itself (issue 12, item 8).
+
+A truncated or emptied generated module, garbled Numba cache files or an
+unwritable cache directory gave a traceback on every run.  Now a damaged
+entry is rebuilt with one :class:`~servodae.codegen.kernels.CacheWarning`,
+and the next run is quiet; an unwritable directory is replaced by a private
+temporary one, with a warning naming it and ``SERVODAE_CACHE``.
+
+The damaged caches are tried in fresh interpreters (Numba reads its files
+once per process), on a one-equation DAE whose kernel compiles in a second.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from servodae.codegen import kernels
+
+SCRIPT = textwrap.dedent(
+    """
+    import numpy as np
+    from servodae import DAE, Equation, derivative, symbol
+    from servodae.codegen.kernels import compile_dae
+
+    x, u, g, g2 = symbol("x"), symbol("u"), symbol("g"), symbol("g2")
+    dae = DAE("pushed mass", (x,), (u,), [Equation("(a)", derivative(x, 2) - u), Equation("(b)", x - g)],
+              3, roles={u: "control"}, inputs=(g, g2))
+    k = compile_dae(dae)
+    r, Jy, Jyp = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2))
+    k.module._resjac(np.array([0.5, 1.0, 2.0]), np.array([1.0, 2.0]), np.array([0.25, 0.0]), np.zeros(0), r, Jy, Jyp)
+    print(r.tolist())
+    """
+)
+#: The residual of the pushed mass at that point: x' - x_dot, x_dot' - u, x - g.
+RESIDUAL = "[0.0, 0.0, 0.25]"
+
+
+def _run(cache: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, SERVODAE_CACHE=str(cache))
+    return subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, env=env, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def seeded(tmp_path_factory) -> Path:
+    """A cache holding the pushed mass's module and its Numba files."""
+    cache = tmp_path_factory.mktemp("seeded")
+    res = _run(cache)
+    assert res.returncode == 0 and res.stdout.strip() == RESIDUAL, res.stderr
+    assert "CacheWarning" not in res.stderr
+    assert list(cache.glob("k_*.py")) and list((cache / "__pycache__").glob("*.nbc"))
+    return cache
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _garble(path: Path) -> None:
+    path.write_bytes(bytes(range(256))[::-1] * 3)
+
+
+DAMAGE = {
+    "truncated module": ("k_*.py", _truncate, "truncated"),
+    "empty module": ("k_*.py", lambda p: p.write_bytes(b""), "empty"),
+    "edited module": ("k_*.py", lambda p: p.write_text(p.read_text().replace("N = 3", "N = 4")), "SHA-256"),
+    "garbled Numba index": ("__pycache__/*.nbi", _garble, "Numba cache"),
+    "truncated Numba data": ("__pycache__/*.nbc", _truncate, "Numba cache"),
+}
+
+
+@pytest.mark.parametrize("case", list(DAMAGE))
+def test_a_damaged_entry_is_rebuilt_with_one_notice(seeded, tmp_path, case):
+    pattern, damage, word = DAMAGE[case]
+    cache = tmp_path / "cache"
+    shutil.copytree(seeded, cache)
+    targets = sorted(cache.glob(pattern))
+    assert targets
+    for path in targets:
+        damage(path)
+    first = _run(cache)
+    assert first.returncode == 0, first.stderr
+    assert first.stdout.strip() == RESIDUAL
+    assert first.stderr.count("CacheWarning") == 1, first.stderr
+    assert word in first.stderr and str(cache) in first.stderr
+    again = _run(cache)  # healed: no notice, no traceback
+    assert again.returncode == 0 and again.stdout.strip() == RESIDUAL, again.stderr
+    assert "CacheWarning" not in again.stderr and "Traceback" not in again.stderr
+
+
+# -- the cache directory ------------------------------------------------------------------
+@pytest.fixture
+def fresh_cache_dirs(monkeypatch):
+    monkeypatch.setattr(kernels, "_CACHE_DIRS", {})
+
+
+def test_a_cache_that_cannot_be_created_falls_back_with_a_warning(tmp_path, monkeypatch, fresh_cache_dirs):
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("SERVODAE_CACHE", str(blocker / "cache"))
+    with pytest.warns(kernels.CacheWarning, match="SERVODAE_CACHE") as rec:
+        d = kernels.cache_dir()
+    assert len(rec) == 1
+    message = str(rec[0].message)
+    assert str(blocker / "cache") in message and str(d) in message
+    assert d.is_dir() and os.access(d, os.W_OK)
+    assert kernels.cache_dir() == d  # one warning, one fallback per process
+
+
+def test_an_unwritable_cache_falls_back_with_a_warning(tmp_path, monkeypatch, fresh_cache_dirs):
+    import tempfile
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = tempfile.mkstemp
+
+    def mkstemp(*args, dir=None, **kw):  # what a read-only directory does (the tests may run as root)
+        if dir is not None and Path(dir) == locked:
+            raise PermissionError(13, "Permission denied", str(Path(dir) / ".servodae-probe-x"))
+        return real(*args, dir=dir, **kw)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    monkeypatch.setenv("SERVODAE_CACHE", str(locked))
+    with pytest.warns(kernels.CacheWarning, match="is not writable") as rec:
+        d = kernels.cache_dir()
+    assert d != locked and str(locked) in str(rec[0].message) and "SERVODAE_CACHE" in str(rec[0].message)
+
+
+def test_cli_with_an_unusable_cache_runs_and_says_so_in_one_line(tmp_path, monkeypatch, fresh_cache_dirs):
+    from test_cli import run_here
+
+    blocker = tmp_path / "a file"
+    blocker.write_text("")
+    monkeypatch.setenv("SERVODAE_CACHE", str(blocker / "cache"))
+    res = run_here("solve", "planar", "--method", "flat", "--dt", "0.5")
+    assert res.returncode == 0, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("servodae: warning: kernel cache"), res.stderr
+    assert str(blocker / "cache") in lines[0] and "SERVODAE_CACHE" in lines[0]
+
+
+# -- the formulation metadata beside the kernels (read by servodae.formulations) ----------
+def _formulation(planar):
+    from servodae.formulations import Formulation
+
+    return Formulation(planar, form="flat")
+
+
+def test_truncated_metadata_is_rebuilt(tmp_path, monkeypatch, fresh_cache_dirs, planar):
+    monkeypatch.setenv("SERVODAE_CACHE", str(tmp_path))
+    first = _formulation(planar)
+    (meta,) = tmp_path.glob("m_*.json")
+    meta.write_text(meta.read_text()[:20])
+    again = _formulation(planar)
+    assert again.kernels.key == first.kernels.key
+    assert json.loads(meta.read_text())["kernel"] == first.kernels.key
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=TypeError,
+    reason="servodae.formulations.Formulation reads m_<key>.json and catches only OSError, ValueError, KeyError: "
+    "valid JSON of another shape (null, a list) is a TypeError there; fix proposed in the issue 12 report",
+)
+@pytest.mark.parametrize("text", ["null", "[1, 2]"])
+def test_metadata_of_another_shape_is_rebuilt(tmp_path, monkeypatch, fresh_cache_dirs, planar, text):
+    monkeypatch.setenv("SERVODAE_CACHE", str(tmp_path))
+    first = _formulation(planar)
+    (meta,) = tmp_path.glob("m_*.json")
+    meta.write_text(text)
+    assert _formulation(planar).kernels.key == first.kernels.key

@@ -159,6 +159,8 @@ def load_model(spec: str, start=None, end=None, duration=None):
     """
     cat = _catalogue()
     maneuver = start is not None or end is not None or duration is not None
+    if not spec.strip():
+        raise UserError(f"MODEL is empty; give a catalogue name ({', '.join(cat)}) or the path of a Python file that defines problem()")
     if spec in cat:
         if not maneuver:
             return cat[spec]()
@@ -285,6 +287,8 @@ def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None 
 
     if path is None:
         return
+    if not path.strip():
+        raise UserError(f"{option} is given an empty name; give a file name")
     if path == "-":
         if suffixes is None:
             return
@@ -294,12 +298,21 @@ def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None 
         raise UserError(f"{option} {path} is a directory; give a file name")
     if suffixes is not None and p.suffix.lower() not in suffixes:
         raise UserError(f"{option} {path}: unsupported file type; use a name ending in {', '.join(suffixes)}")
-    parent = p.parent if str(p.parent) else Path(".")
-    if parent.exists() and not parent.is_dir():
-        raise UserError(f"{option} {path}: {parent} is not a directory")
-    if parent.exists() and not os.access(parent, os.W_OK):
-        raise UserError(f"{option} {path}: directory {parent} is not writable")
-    remove_stale_temporaries(parent)
+    _check_parent(path, option)
+    remove_stale_temporaries(p.parent)
+
+
+def _check_parent(path: str, option: str) -> None:
+    """The nearest existing folder above ``path`` must be a writable
+    directory (the missing ones are created)."""
+    parent = Path(path).absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    shown = os.path.relpath(parent) if not os.path.isabs(path) else str(parent)
+    if not parent.is_dir():
+        raise UserError(f"{option} {path}: {shown} is not a directory")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"{option} {path}: directory {shown} is not writable")
 
 
 def _check_distinct(*outputs: tuple[str, str | None]) -> None:
@@ -396,6 +409,9 @@ def cmd_reproduce(args) -> int:
     from ..io import remove_stale_temporaries
     from ..report.html import reproduce
 
+    if not args.out.strip() or args.out == "-":
+        raise UserError(f"--out {args.out!r}: the report is a directory; give the name of a new or empty directory (or of an earlier report)")
+    _check_parent(args.out, "--out")
     remove_stale_temporaries(Path(args.out).parent)
     index, seconds = reproduce(args.out, quick=args.quick, progress=not args.no_progress)
     print(f"wrote {index} in {seconds:.1f} s; open it in a browser")

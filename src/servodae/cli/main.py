@@ -7,6 +7,15 @@ files atomically (whole or not at all).  Mistakes of the user -- a missing
 file, an unknown method, a negative step, an infeasible maneuver -- end with
 one line on stderr saying what is wrong and what to do, and exit code 2; no
 traceback.  A traceback means a bug in servodae.
+
+Before any work the command refuses what it cannot finish: a grid whose
+results would need more than :data:`MEMORY_LIMIT` or run longer than
+:data:`TIME_LIMIT` (the message gives the estimate and the step size that
+fits), an animation of more than :data:`MAX_FRAMES` frames, and outputs
+that cannot be written.  SIGTERM and SIGHUP are handled like Ctrl-C: the
+temporaries are removed, the old outputs stay, and the exit code is
+128 + the signal number.  Warnings are shown one line each after a
+successful run.
 """
 
 from __future__ import annotations
@@ -656,7 +665,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=_Formatter,
     )
-    p.add_argument("--out", default="report", metavar="DIR", help="report directory (default: report); an earlier report there is replaced")
+    p.add_argument("--out", default="report", metavar="DIR", help="report directory (default: report); an earlier report there is replaced, a directory holding other files is refused")
     p.add_argument("--quick", action="store_true", help="only a small subset (planar crane, two methods), in seconds: a smoke test")
     p.add_argument("--no-progress", action="store_true", help="do not show the progress bar on stderr")
     p.set_defaults(func=cmd_reproduce)

@@ -51,7 +51,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ..io import write_text
+from ..io import TEMP_MARK, write_text
 from ..symbolic import DAE
 from ..symbolic import derivative, order_of, symbol
 
@@ -121,7 +121,8 @@ def _unwritable(d: Path) -> str | None:
     except OSError as e:
         return f"cannot be created ({e.strerror})"
     try:
-        fd, name = tempfile.mkstemp(dir=d, prefix=".servodae-probe-")
+        # named like servodae's temporaries, so that a killed probe is swept up
+        fd, name = tempfile.mkstemp(dir=d, prefix=f".probe{TEMP_MARK}{os.getpid()}-", suffix=".tmp")
     except OSError as e:
         return f"is not writable ({e.strerror})"
     os.close(fd)

@@ -258,12 +258,66 @@ def test_reproduce_quick(tmp_path):
     ref = read_csv(out / "csv" / "planar_ref.csv")
     assert ref["M_w"][0] == pytest.approx(PLANAR_AT_REST_MW, abs=1e-8)
     assert "[" in res.stderr and "/" in res.stderr  # the progress bar
+    # the manifest lists every file the report wrote
+    manifest = (out / ".servodae-report").read_text().splitlines()
+    assert manifest[0] == "written by servodae reproduce"
+    assert {"index.html", "fig/planar_snapshots.png", "anim/planar_maneuver.gif", "csv/planar_ref.csv"} <= set(manifest[1:])
+    # a file of the user's beside the report: the report is not replaced (issue 12, item 6)
+    (out / "mynotes.txt").write_text("keep me")
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    line = assert_user_error(run_here("reproduce", "--quick", "--no-progress", "--out", str(out)), "did not write", "mynotes.txt")
+    assert "--out" in line
+    assert (out / "mynotes.txt").read_text() == "keep me"
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
     # a directory that is not a report is never replaced
     other = tmp_path / "mine"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
-    assert_user_error(run("reproduce", "--quick", "--no-progress", "--out", str(other)), "not a servodae report")
+    assert_user_error(run_here("reproduce", "--quick", "--no-progress", "--out", str(other)), "not a servodae report", "notes.txt")
     assert (other / "notes.txt").read_text() == "keep me"
+
+
+def _old_report(root: Path, marker: str) -> Path:
+    out = root / "report"
+    (out / "fig").mkdir(parents=True)
+    (out / "csv").mkdir()
+    (out / "index.html").write_text("<html>old</html>")
+    (out / "fig" / "planar_snapshots.png").write_bytes(b"png")
+    (out / "csv" / "planar_ref.csv").write_text("t\n0\n")
+    (out / ".servodae-report").write_text(marker)
+    return out
+
+
+@pytest.mark.parametrize(
+    "marker",
+    [
+        "written by servodae reproduce\nindex.html\nfig/planar_snapshots.png\ncsv/planar_ref.csv\n",
+        "written by servodae reproduce\n",  # servodae 0.1.0: no list, the report's layout
+    ],
+    ids=["manifest", "0.1.0 marker"],
+)
+@pytest.mark.parametrize("where", ["mynotes.txt", "fig/mynotes.txt", "csv/notes.py"])
+def test_reproduce_never_deletes_a_file_it_did_not_write(tmp_path, marker, where):
+    """Issue 12, item 6: ``reproduce --out DIR`` deleted a ``mynotes.txt``
+    beside (or inside) an old report; it is refused before any work."""
+    from servodae.report.html import reproduce
+
+    out = _old_report(tmp_path, marker)
+    (out / where).write_text("keep me")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    with pytest.raises(FileExistsError, match="did not write") as err:
+        reproduce(out, quick=True, progress=False)
+    assert where in str(err.value)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_an_old_report_alone_may_be_replaced(tmp_path):
+    from servodae.report.html import _foreign_files
+
+    assert _foreign_files(_old_report(tmp_path / "a", "written by servodae reproduce\n")) == []
+    listed = _old_report(tmp_path / "b", "written by servodae reproduce\nindex.html\nfig/planar_snapshots.png\n")
+    assert _foreign_files(listed) == ["csv/planar_ref.csv"]  # not in its manifest
 
 
 def test_infeasible_maneuver_is_refused_with_one_line_and_no_csv(tmp_path):
@@ -274,3 +328,113 @@ def test_infeasible_maneuver_is_refused_with_one_line_and_no_csv(tmp_path):
     assert len(lines) == 1 and "Traceback" not in res.stderr
     assert "cable" in lines[0] and "t = 0.09" in lines[0]
     assert not out.exists()
+
+
+# -- unbounded work is refused before it starts (issue 12, item 9) --------------------------
+def _limited(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    """``run`` with the address space capped at 6 GB: a run that tries to
+    allocate what the estimate refuses fails fast instead of swapping."""
+    import resource
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (6 * 2**30, 6 * 2**30))
+
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-m", "servodae", *args], capture_output=True, text=True, env=env, timeout=timeout, preexec_fn=cap
+    )
+
+
+@pytest.mark.parametrize(
+    "args, estimate",
+    [
+        (("solve", "planar", "--dt", "1e-7"), "3e+07 steps"),
+        (("solve", "planar", "--t-end", "1e6"), "1e+08 steps"),
+        (("solve", "planar", "--method", "flat", "--duration", "1e6"), "1e+08 steps"),
+        (("solve", "rotary", "--method", "flat", "--dt", "1e-300"), "steps"),
+        (("animate", "planar", "--method", "be-redundant", "--dt", "1e-7", "--out", "never.gif"), "3e+07 steps"),
+    ],
+)
+def test_unbounded_work_is_refused_with_its_estimate(tmp_path, args, estimate):
+    res = _limited(*args)
+    line = assert_user_error(res, estimate, "GB", "limits 2 GB", "choose --dt")
+    assert "Traceback" not in res.stderr and "MemoryError" not in line
+    assert not list(tmp_path.iterdir())
+
+
+def test_memory_limit_can_be_raised(monkeypatch):
+    monkeypatch.setenv("SERVODAE_MEMORY_LIMIT", "1000")
+    from servodae.cli.main import _check_budget
+
+    _check_budget(__import__("servodae").models.planar(), 1e-7, None)  # 38 GB < 1000 GB: accepted
+    monkeypatch.setenv("SERVODAE_MEMORY_LIMIT", "lots")
+    assert_user_error(run_here("solve", "planar", "--dt", "1e-7"), "SERVODAE_MEMORY_LIMIT")
+
+
+def test_infinite_end_time_is_a_usage_error():
+    for value in ("inf", "-inf", "nan"):
+        assert_user_error(run_here("solve", "planar", "--t-end", value), "--t-end", "finite")
+
+
+def test_animation_frames_are_capped_with_the_estimate(tmp_path):
+    gif = tmp_path / "many.gif"
+    res = run("animate", "planar", "--out", str(gif), "--fps", "1000", "--frames", "100000", timeout=60)
+    assert_user_error(res, "3e+03 frames", "at most 1000", "--frames 1000")
+    assert not gif.exists()
+
+
+# -- messages: the user's file, the user's options (issue 12, item 11) ----------------------
+def test_plot_to_stdout_is_refused_by_name():
+    line = assert_user_error(run_here("solve", "planar", "--method", "flat", "--plot", "-"), "--plot", "stdout", ".png")
+    assert "tmp" not in line
+
+
+def test_out_and_plot_naming_one_file_are_refused(tmp_path):
+    target = tmp_path / "x.png"
+    for same in (str(target), str(tmp_path / "." / "x.png")):
+        res = run_here("solve", "planar", "--method", "flat", "--out", str(target), "--plot", same)
+        assert_user_error(res, "--out", "--plot", "different files")
+    assert not list(tmp_path.iterdir())
+
+
+def test_unwritable_output_names_the_users_file(tmp_path, monkeypatch):
+    import tempfile
+
+    real = tempfile.mkstemp
+
+    def mkstemp(*args, dir=None, prefix="", suffix="", **kw):  # a read-only directory (the tests may run as root)
+        if dir is not None and Path(dir) == tmp_path:
+            raise PermissionError(13, "Permission denied", os.path.join(dir, f"{prefix}abcdefgh{suffix}"))
+        return real(*args, dir=dir, prefix=prefix, suffix=suffix, **kw)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    out = tmp_path / "result.csv"
+    line = assert_user_error(run_here("solve", "planar", "--method", "flat", "--dt", "0.5", "--out", str(out)), "result.csv")
+    assert ".servodae-" not in line and "tmp" not in line.replace(str(tmp_path), "")
+
+
+def test_method_list_keeps_names_and_descriptions_apart():
+    import re
+
+    from servodae.solving import METHOD_SPECS
+
+    res = run_here("solve", "--help")
+    assert res.returncode == 0
+    for name in METHOD_SPECS:
+        assert re.search(rf"^  {re.escape(name)} {{2,}}\S", res.stdout, re.M), (name, res.stdout)
+
+
+def test_overflowing_coordinates_give_one_line_and_no_warnings():
+    res = run_here("solve", "planar", "--from", "1e308,-4", "--to", "-1e308,-4")
+    line = assert_user_error(res, "--duration")
+    assert "RuntimeWarning" not in res.stderr and "coefficients" not in line.split(";")[-1]
+
+
+def test_singular_start_advises_what_the_command_line_can_do(tmp_path):
+    line = assert_user_error(run_here("solve", "planar", "--method", "flat", "--from", "0,0"), "--from")
+    assert "initial_guess" not in line
+    line = assert_user_error(run_here("solve", "rotary", "--method", "flat", "--from", "0,0,-4"), "--from")
+    model = tmp_path / "mine.py"
+    model.write_text(USER_MODEL.replace("rest_to_rest([0, -3]", "rest_to_rest([0, 0]").replace('"l": 3.0', '"l": 0.0').replace('"z": -3.0', '"z": 0.0'))
+    line = assert_user_error(run_here("solve", str(model), "--method", "flat"), "initial_guess in problem()", str(model))
+    assert "pass another" not in line

@@ -8,6 +8,7 @@ on stderr saying what is wrong, no traceback, and no output file.
 from __future__ import annotations
 
 import contextlib
+import re
 import csv
 import io
 import os
@@ -438,3 +439,16 @@ def test_singular_start_advises_what_the_command_line_can_do(tmp_path):
     model.write_text(USER_MODEL.replace("rest_to_rest([0, -3]", "rest_to_rest([0, 0]").replace('"l": 3.0', '"l": 0.0').replace('"z": -3.0', '"z": 0.0'))
     line = assert_user_error(run_here("solve", str(model), "--method", "flat"), "initial_guess in problem()", str(model))
     assert "pass another" not in line
+
+
+def test_a_model_file_may_return_a_servo_problem(tmp_path):
+    """examples/chain.py returns a ServoProblem (three masses, index 7)."""
+    model = str(Path(__file__).parents[1] / "examples" / "chain.py")
+    res = run("solve", model, "--method", "be-minimal", "--dt", "0.01", "--verify", "--out", str(tmp_path / "c.csv"))
+    assert res.returncode == 0, res.stderr
+    err = float(re.search(r"max \|NUM - REF\| against the flat reference: F ([0-9.e+-]+) N", res.stdout).group(1))
+    assert 0.01 < err < 1.0  # backward Euler, O(dt)
+    assert float(re.search(r"max load deviation: ([0-9.e+-]+)", res.stdout).group(1)) < 0.05
+    assert (tmp_path / "c.csv").read_text().startswith("t,x1,x2,x3,F")
+    res = run("analyze", model, "--forms", "minimal")
+    assert res.returncode == 0 and "minimal extension in 3 round(s)" in res.stdout and "(index 3)" in res.stdout

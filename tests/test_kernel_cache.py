@@ -163,12 +163,6 @@ def test_truncated_metadata_is_rebuilt(tmp_path, monkeypatch, fresh_cache_dirs, 
     assert json.loads(meta.read_text())["kernel"] == first.kernels.key
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="servodae.formulations.Formulation reads m_<key>.json and catches only OSError, ValueError, KeyError: "
-    "valid JSON of another shape (null, a list) is a TypeError there; fix proposed in the issue 12 report",
-)
 @pytest.mark.parametrize("text", ["null", "[1, 2]"])
 def test_metadata_of_another_shape_is_rebuilt(tmp_path, monkeypatch, fresh_cache_dirs, planar, text):
     monkeypatch.setenv("SERVODAE_CACHE", str(tmp_path))

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
 import sympy as sp
 
-from .codegen.kernels import cache_dir, compile_dae, load_kernels
+from .codegen.kernels import CacheWarning, cache_dir, compile_dae, load_kernels
 from .io import write_text
 from .errors import ModelError
 from .problems import ServoProblem
@@ -109,8 +110,11 @@ class Formulation:
             if meta_path.exists():
                 try:
                     meta = json.loads(meta_path.read_text())
+                    if not isinstance(meta, dict):
+                        raise ValueError(f"not a metadata record: {type(meta).__name__}")
                     self.kernels = load_kernels(meta["kernel"], meta["outputs"], meta["conditions"])
-                except (OSError, ValueError, KeyError):
+                except (OSError, ValueError, KeyError, TypeError) as damaged:
+                    warnings.warn(f"servodae: the cached metadata {meta_path.name} is damaged ({damaged}); rebuilding it", CacheWarning, stacklevel=2)
                     meta = None
         if meta is None:
             meta = self._derive()

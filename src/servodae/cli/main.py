@@ -217,7 +217,7 @@ def _line_in(exc: BaseException, path: Path) -> str:
 
 def _load_file(path: Path):
     from ..errors import ServoDAEError
-    from ..problems import CraneProblem
+    from ..problems import CraneProblem, ServoProblem
 
     try:
         source = path.read_text(encoding="utf-8")
@@ -254,10 +254,10 @@ def _load_file(path: Path):
         raise UserError(f"problem() in {path}, {_line_in(e, path)}{_one_line(e)}") from None
     except Exception as e:
         raise UserError(f"problem() in {path} failed, {_line_in(e, path)}{type(e).__name__}: {_one_line(e)}") from None
-    if not isinstance(crane, CraneProblem):
+    if not isinstance(crane, (CraneProblem, ServoProblem)):
         raise UserError(
-            f"problem() in {path} returned {type(crane).__name__}, not a servodae.CraneProblem; "
-            "build it with servodae.CraneProblem.from_energies(...)"
+            f"problem() in {path} returned {type(crane).__name__}, not a servodae.CraneProblem or ServoProblem; "
+            "build it with servodae.CraneProblem.from_energies(...) or servodae.ServoProblem.from_energies(...)"
         )
     return crane
 
@@ -274,8 +274,10 @@ def _check_feasibility(crane) -> None:
     with its condition-number limit, smoothness), so no output is written
     for a maneuver the crane cannot follow."""
     from ..analysis.feasibility import check_feasibility
+    from ..problems import CraneProblem
 
-    check_feasibility(crane)
+    if isinstance(crane, CraneProblem):  # servo problems: the reference's smoothness is checked by solve
+        check_feasibility(crane)
 
 
 def _one_line(e: BaseException) -> str:
@@ -364,6 +366,8 @@ def _unknowns(crane) -> int:
     """Columns of a solution: t, crane and load coordinates and their
     velocities, controls, multipliers, and the dummy derivatives of the crane
     coordinates (exact for the catalogue models)."""
+    if not hasattr(crane, "p"):  # a servo problem: mu, mu_dot, u and the dummies of mu
+        return 1 + 4 * len(crane.mu) + len(crane.u)
     n_p, n_x = len(crane.p), len(crane.x)
     return 1 + 2 * (n_p + n_x) + len(crane.u) + len(crane.lam) + 2 * n_p
 
@@ -456,7 +460,7 @@ def cmd_solve(args) -> int:
         lines.append(f"Newton: {st.newton_iterations} iterations in {st.steps} steps ({st.newton_iterations / st.steps:.2f} per step)")
     if spec.integrator != "block":
         try:
-            err = sol.errors([s.name for s in crane.u + crane.p])
+            err = sol.errors([s.name for s in crane.u + (crane.p if hasattr(crane, "p") else crane.mu)])
             table = units(crane)
             lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v, table) for k, v in err.items()))
         except servodae.ModelError as e:
@@ -508,6 +512,7 @@ def _fine_grid(t):
 
 
 def cmd_analyze(args) -> int:
+    from ..errors import ModelError
     from ..reductions import REDUCTIONS as FORMS
 
     forms = [f.strip() for f in args.forms.split(",") if f.strip()]
@@ -521,11 +526,10 @@ def cmd_analyze(args) -> int:
     out.append(analyze(crane).rstrip())
     tty = sys.stderr.isatty()
     for name in forms:
-        if name == "minimal" and crane.minimal is None:
-            out.append(f"(no minimal-coordinate form: model {crane.name} has no coordinate map minimal=(mu, phi))")
-            continue
-        if name == "flat" and crane.a != len(crane.p):
-            out.append("(no flat form: it needs as many crane coordinates as load coordinates, Sect. 3.3.1)")
+        try:
+            FORMS[name].check(crane)
+        except ModelError as e:
+            out.append(f"(no {name} form: {_one_line(e)})")
             continue
         if tty:
             print(f"servodae: deriving the {name} form ...", file=sys.stderr, flush=True)

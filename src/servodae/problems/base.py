@@ -169,6 +169,9 @@ class ProblemBase:
     #: Caches of the symbolic model alone; shared by copies.
     _MODEL_CACHES: tuple[str, ...] = ("_inverse_map_fns",)  # lambdified phi, Dphi, d/dt(Dphi) mu'
 
+    #: One line on what the model is (printed by the command line).
+    description: str = ""
+
     presentation = None
     """Optional object, set by catalogue models, holding the drawing and the
     captions that the report and the plots use (``None``: generic ones).

@@ -275,7 +275,8 @@ class _Builder:
         if self.quick:
             conv_methods = list(QUICK_METHODS)
         else:
-            conv_methods = [m for m in servodae.METHOD_SPECS if m != "flat"]
+            # time stepping only: on a flat crane the index-1 form (13) has no steps to take
+            conv_methods = [m for m, spec in servodae.METHOD_SPECS.items() if spec.form != "flat"]
         from ..analysis import analyze as _analyze
         from ..studies import compare_projection
         from ..verification import verify
@@ -302,6 +303,13 @@ class _Builder:
             for m in conv_methods:
                 out.append((f"convergence, {st.name}: {m}", lambda st=st, m=m: self.convergence(st, m)))
             out.append((f"convergence, {st.name}: figure and table", lambda st=st: self.convergence_figure(st, conv)))
+        if not self.quick:
+            from . import beyond
+
+            for case in beyond.CASES:
+                sec = Section(f"Beyond the paper: {case.title}")
+                self.sections.append(sec)
+                out.append((f"beyond the paper: {case.name}", lambda case=case, sec=sec: self.beyond(case, sec, beyond)))
         if compare is not None:
             proj = Section("Projection method against minimal extension")
             self.sections.append(proj)
@@ -452,6 +460,23 @@ class _Builder:
                 "deviations mean the computed controls really make the load follow the path.",
                 [f"csv/{name}.csv"],
             )
+        )
+
+    def beyond(self, case, sec: Section, beyond) -> None:
+        """A problem of the seed's Sects. 2-4 outside its two cranes (:mod:`.beyond`)."""
+        res = beyond.run_case(case, self.root)
+        sec.intro = res["intro"]
+        for path, cap, csvs in res["figures"]:
+            sec.figures.append(Figure(path, cap, csvs))
+        head = "".join(f"<th>dt = {dt:g} s</th>" for dt in res["table"][0]["dts"])
+        rows = "".join(
+            f"<tr><td>{_e(r['method'])}</td>" + "".join(f"<td>{e:.3g}</td>" for e in r["errors"]) + f"<td>{_fmt(r['order'], '.2f')}</td></tr>"
+            for r in res["table"]
+        )
+        sec.html.append(
+            f"<h3>Convergence: max |u - u_REF| over the controls</h3><table><tr><th>method</th>{head}<th>fitted order</th></tr>{rows}</table>"
+            f"<p>Forward check: the exact controls drive the model with the load (output) off its path by at most "
+            f"{res['check']:.2g} (servodae.verify).</p>"
         )
 
     def analysis(self, st: _Entry, sec: Section, analyze) -> None:

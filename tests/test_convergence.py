@@ -181,3 +181,11 @@ def test_bdf_initial_layer_costs_one_order_in_the_controls(planar, k):
     dts = [0.05, 0.025, 0.0125, 0.00625]
     errs = [max_errors(integrate(planar, BDF(k), "redundant", dt))["controls"] for dt in dts]
     assert fitted_order(dts, errs) == pytest.approx(k - 1, abs=0.25)
+
+
+def test_step_size_types(planar):
+    """dt=True is not a step size; a float32 0.1 is 0.1."""
+    with pytest.raises(ValueError, match="positive number"):
+        servodae.solve(planar, "be-redundant", dt=True)
+    a = servodae.solve(planar, "be-redundant", dt=np.float32(0.1))
+    assert a.t.size == 31 and a.errors()["F_t"] == pytest.approx(70.043, abs=1e-3)

@@ -30,7 +30,7 @@ class Solution:
     stats : RunStats or None
     """
 
-    def __init__(self, t, values, problem, formulation=None, method=None, stats=None, reference=None):
+    def __init__(self, t, values, problem, formulation=None, method=None, stats=None, reference=None, exact=None):
         self.t = np.asarray(t, dtype=float)
         self.values = dict(values)
         self.values.pop("t", None)
@@ -39,6 +39,7 @@ class Solution:
         self.method = method
         self.stats = stats
         self._ref = None
+        self._exact = exact  # the reference object that gave the start (FlatReference, InternalDynamicsReference)
         if reference is not None:
             self._ref = dict(reference)
             self._ref["t"] = self.t
@@ -70,7 +71,7 @@ class Solution:
     def reference(self) -> dict[str, np.ndarray]:
         """The flat (exact) solution at the same times, by name."""
         if self._ref is None:
-            self._ref = exact_reference(self.problem)(self.t)
+            self._ref = (self._exact or exact_reference(self.problem))(self.t)
             self._ref_complete = False
         if not self._ref_complete:  # minimal coordinates of the reference: on first use only
             self._complete_reference()

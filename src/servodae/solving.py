@@ -22,7 +22,7 @@ from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
 from .problems import ServoProblem
 from .reductions import REDUCTIONS
-from .reference import InternalDynamicsReference, exact_reference, state_from
+from .reference import InternalDynamicsReference, exact_reference
 from .solution import Solution
 
 __all__ = ["MethodSpec", "METHOD_SPECS", "solve", "integrate", "flat_solution", "time_grid"]
@@ -121,9 +121,9 @@ def _check_reference_once(problem) -> None:
 def integrate(problem, integrator: str | Integrator, form: str | Formulation, dt: float, t_end: float | None = None, initial=None) -> Solution:
     """Integrate formulation ``form`` of ``problem`` with ``integrator``.
 
-    The exact inverse is solved once on the grid: its first point gives the
-    consistent initial values, and the whole of it is the solution's
-    reference ("REF").
+    The exact inverse gives the consistent initial values at ``t0``; on the
+    whole grid it is the solution's reference ("REF"), solved once, when the
+    solution is first asked for it (``Solution.reference()``, ``errors()``).
 
     Parameters
     ----------
@@ -152,31 +152,30 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
         ref.initial = {k: v for k, v in initial.items() if k in ref.form.variable_names[: 2 * ref.nq]}
         initial = {k: v for k, v in initial.items() if k not in ref.initial}
     try:
-        _, Yr, gam = ref.solve(t)
+        if integ.kind == "algebraic" and f is ref.form:
+            # the reference is this method's result: one solve on the grid
+            _, Y, gam = ref.solve(t)
+            values = ref.form.named(Y, gam)
+            if initial:
+                _check_initial(f, Y[0], initial)
+            return Solution(t, values, problem, f, integ, None, reference=values)
+        state = ref.state(t[0])  # the consistent start; the whole reference only when asked for
     except IntegrationFailure:
         if not isinstance(problem, ServoProblem):
             check_feasibility(problem)  # the clearer message, if it applies
         raise
-    ref_values = ref.form.named(Yr, gam)
-    if integ.kind == "algebraic" and f is ref.form:
-        Y, stats = Yr, None  # the reference is this method's result
-        if initial:
-            _check_initial(f, Y[0], initial)
-    else:
-        y0 = f.y_from_state(state_from(problem, ref_values, gam[0]))
-        if initial:
-            _check_initial(f, y0, initial)
-        if f.gamma_order != ref.form.gamma_order:  # another kernel layout of the reference jets
-            gam = f.jets(t)
-        try:
-            Y, stats = integ.integrate(f, t, y0, gam)
-        except IntegrationFailure as failure:
-            if failure.status is Status.CONDITION_FAILED:
-                # the exact solution decides: an infeasible path or a Newton jump
-                ref.solve([failure.time])
-            raise
-    values = ref_values if Y is Yr else f.named(Y, gam)
-    return Solution(t, values, problem, f, integ, stats, reference=ref_values)
+    y0 = f.y_from_state(state)
+    if initial:
+        _check_initial(f, y0, initial)
+    gam = f.jets(t)
+    try:
+        Y, stats = integ.integrate(f, t, y0, gam)
+    except IntegrationFailure as failure:
+        if failure.status is Status.CONDITION_FAILED:
+            # the exact solution decides: an infeasible path or a Newton jump
+            ref.solve([failure.time])
+        raise
+    return Solution(t, f.named(Y, gam), problem, f, integ, stats, exact=ref)
 
 
 def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None) -> Solution:

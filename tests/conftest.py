@@ -5,6 +5,12 @@ compiled formulations) is built once."""
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
+
+# Property tests explore a fixed sequence of examples: CI is reproducible, and a
+# failure seen once is seen again (explore further with --hypothesis-seed=random).
+settings.register_profile("servodae", derandomize=True)
+settings.load_profile("servodae")
 
 import servodae
 

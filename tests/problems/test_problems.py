@@ -235,3 +235,15 @@ def test_plain_sympy_symbols_work_as_coordinates():
     assert all(q.is_real for q in crane.q) and crane.M1 == servodae.models.planar().M1
     sol = servodae.solve(crane, "be-redundant", dt=0.1)
     assert sol["M_w"][0] == pytest.approx(-98.1) and sol.errors()["F_t"] == pytest.approx(70.043, abs=1e-3)
+
+
+def test_bad_model_input_gets_a_clear_error():
+    """Issue 12, item 11: r = 0, no constraint, a NaN guess."""
+    with pytest.raises(servodae.ParameterError, match="winch radius r = 0"):
+        servodae.models.planar(r=0.0)
+    with pytest.raises(servodae.ParameterError, match="initial_guess .* not finite"):
+        servodae.models.planar().with_reference(servodae.models.planar().reference, {"l": float("nan")})
+    s, l, x, z = (servodae.symbol(n) for n in "s l x z".split())
+    d = servodae.derivative
+    with pytest.raises(servodae.DimensionError, match="at least one holonomic constraint"):
+        CraneProblem.from_energies([s, l], [x, z], (d(s) ** 2 + d(l) ** 2 + d(x) ** 2 + d(z) ** 2) / 2, 0, constraints=[], controls=["F", "M"], generalized_forces=["F", "M"])

@@ -111,7 +111,11 @@ def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
 
 
 def _initial_guess(values: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
-    return {symbol(k) if isinstance(k, str) else symbol(k.name): float(v) for k, v in (values or {}).items()}
+    out = {symbol(k) if isinstance(k, str) else symbol(k.name): float(v) for k, v in (values or {}).items()}
+    bad = {s.name: v for s, v in out.items() if not np.isfinite(v)}
+    if bad:
+        raise ParameterError(f"initial_guess {bad} is not finite; give finite values near the start of the motion")
+    return out
 
 
 class ProblemBase:

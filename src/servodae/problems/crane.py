@@ -109,6 +109,11 @@ class CraneProblem(ProblemBase):
             )
         self.g = _real(_column(g, None, "holonomic constraints g"))
         m = self.g.shape[0]
+        if m == 0:
+            raise DimensionError(
+                "a crane in redundant coordinates needs at least one holonomic constraint g(p, x) = 0 (the rope); "
+                "without one, write the model in minimal coordinates as a ServoProblem"
+            )
         lam = lam if lam is not None else (["lambda"] if m == 1 else [f"lambda_{i + 1}" for i in range(m)])
         self.lam = _as_symbols(lam, "multipliers lambda")
         if len(self.lam) != m:
@@ -311,8 +316,19 @@ class CraneProblem(ProblemBase):
     def _check_physical(self) -> None:
         pt = {s: self.initial_guess.get(s, 1.0) for s in self.q}
         pt.update(self.params)
+        bad = {s.name: v for s, v in self.initial_guess.items() if not np.isfinite(v)}
+        if bad:
+            raise ParameterError(f"initial_guess {bad} is not finite; give finite values near the start of the motion")
         for label, blk in (("M1", self.M1), ("M2", self.M2)):
-            A = np.array(blk.subs(pt).evalf(), dtype=float)
+            entries = blk.subs(pt).evalf()
+            if any(not e.is_finite or not e.is_real for e in entries):
+                used = sorted({s.name for s in blk.free_symbols if s in self.params})
+                vals = ", ".join(f"{k} = {self.params[symbol(k)]:g}" for k in used)
+                raise ParameterError(
+                    f"mass matrix {label} is not finite at the initial guess ({vals}): a parameter in a "
+                    "denominator is zero (e.g. a winch radius r = 0); give it a nonzero value"
+                )
+            A = np.array(entries, dtype=float)
             ev = np.linalg.eigvalsh((A + A.T) / 2)
             if ev.min() <= 0:
                 used = sorted({s.name for s in blk.free_symbols if s in self.params})

@@ -23,7 +23,41 @@ __all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "min
 CONTINUATION_POINTS = 401
 
 
-class FlatReference:
+class _Reference:
+    """What both references share: the Newton start from the initial guess,
+    every quantity by name, the consistent state at a time."""
+
+    crane: object
+    form: object
+
+    def _guess(self) -> np.ndarray:
+        st = {}
+        coords = self.crane.mu if isinstance(self.crane, ServoProblem) else self.crane.p
+        for s in coords:
+            st[s] = self.crane.initial_guess.get(s, 1.0)
+            st[derivative(s)] = 0.0
+            st[derivative(s, 2)] = 0.0
+        for s in self.crane.u:
+            st[s] = 0.0
+        return self.form.y_from_state(st)
+
+    def __call__(self, t) -> dict[str, np.ndarray]:
+        """All quantities by name (``s, l, x, z, F_t, M_w, lambda, s_dot, ...``)."""
+        t, Y, gam = self.solve(t)
+        out = self.form.named(Y, gam)
+        out["t"] = t
+        return out
+
+    def state(self, t0: float | None = None) -> dict:
+        """Consistent values ``symbol -> value`` at ``t0`` (default: the start):
+        positions, velocities, accelerations, controls, multipliers, and the
+        minimal coordinates with their derivatives."""
+        t0 = self.crane.reference.t0 if t0 is None else t0
+        t, Y, gam = self.solve([t0])
+        return state_from(self.crane, self.form.named(Y, gam), gam[0, : 3 * self.crane.a])
+
+
+class FlatReference(_Reference):
     """The exact inverse from the index-1 form (13a)-(13d) ("REF").
 
     Purely algebraic when ``a = n - a``: at each time the ``4a`` equations
@@ -59,17 +93,6 @@ class FlatReference:
         self.crane = crane
         self.form = formulation(crane, "flat")
 
-    def _guess(self) -> np.ndarray:
-        st = {}
-        coords = self.crane.mu if isinstance(self.crane, ServoProblem) else self.crane.p
-        for s in coords:
-            st[s] = self.crane.initial_guess.get(s, 1.0)
-            st[derivative(s)] = 0.0
-            st[derivative(s, 2)] = 0.0
-        for s in self.crane.u:
-            st[s] = 0.0
-        return self.form.y_from_state(st)
-
     def solve(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unknowns of (13) at times ``t``; returns ``(t, Y, gam)``."""
         crane = self.crane
@@ -96,21 +119,6 @@ class FlatReference:
         gt = np.empty((t.size, gam.shape[1]))
         gt[order] = gam[idx]
         return t, Yt, gt
-
-    def __call__(self, t) -> dict[str, np.ndarray]:
-        """All quantities by name (``s, l, x, z, F_t, M_w, lambda, s_dot, ...``)."""
-        t, Y, gam = self.solve(t)
-        out = self.form.named(Y, gam)
-        out["t"] = t
-        return out
-
-    def state(self, t0: float | None = None) -> dict:
-        """Consistent values ``symbol -> value`` at ``t0``: positions,
-        velocities, accelerations of ``p`` and ``x``, controls, multipliers,
-        and the minimal coordinates with their derivatives."""
-        t0 = self.crane.reference.t0 if t0 is None else t0
-        t, Y, gam = self.solve([t0])
-        return state_from(self.crane, self.form.named(Y, gam), gam[0, : 3 * self.crane.a])
 
 
 def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
@@ -223,7 +231,7 @@ def _lstsq(D: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.linalg.solve(DtD, Dtr[..., None])[..., 0].T
 
 
-class InternalDynamicsReference:
+class InternalDynamicsReference(_Reference):
     """The reference for a crane with internal dynamics (``a < n - a``, Remark 6).
 
     The index-1 form (13a)-(13d) keeps differential coordinates ``q`` (the
@@ -269,16 +277,6 @@ class InternalDynamicsReference:
         self._rows = np.arange(self.nq, f.n)  # the equations; the first nq rows are q' = q_dot
         self._unk = np.r_[np.arange(2 * self.nq, f.n)]  # z
         self._z0 = self._guess()[2 * self.nq :]
-
-    def _guess(self) -> np.ndarray:
-        st = {}
-        for s in self.crane.p:
-            st[s] = self.crane.initial_guess.get(s, 1.0)
-            st[derivative(s)] = 0.0
-            st[derivative(s, 2)] = 0.0
-        for s in self.crane.u:
-            st[s] = 0.0
-        return self.form.y_from_state(st)
 
     def _res(self, y, yp, gam):
         f = self.form
@@ -449,18 +447,6 @@ class InternalDynamicsReference:
             z, qdd = self._algebraic(t[k], X[k, :nq], X[k, nq:], z, qdd, gam[k])
             Y[k, : 2 * nq], Y[k, 2 * nq :] = X[k], z
         return Y
-
-    def __call__(self, t) -> dict[str, np.ndarray]:
-        t, Y, gam = self.solve(t)
-        out = self.form.named(Y, gam)
-        out["t"] = t
-        return out
-
-    def state(self, t0: float | None = None) -> dict:
-        """Consistent values ``symbol -> value`` at ``t0`` (default: the start)."""
-        t0 = self.crane.reference.t0 if t0 is None else t0
-        t, Y, gam = self.solve([t0])
-        return state_from(self.crane, self.form.named(Y, gam), gam[0, : 3 * self.crane.a])
 
 
 def exact_reference(problem, initial: dict | None = None):

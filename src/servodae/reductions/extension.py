@@ -36,7 +36,7 @@ from ..symbolic import DAE, Equation
 from ..errors import ModelError, SplitError
 from ..symbolic import derivative, diff_t, symbol, tidy
 
-__all__ = ["extend", "pivot_split", "sample_point", "null_space_basis", "rows", "roles"]
+__all__ = ["extend", "pivot_columns", "pivot_split", "sample_point", "null_space_basis", "rows", "roles"]
 
 
 def _hat(s: sp.Symbol) -> sp.Symbol:
@@ -62,6 +62,32 @@ def sample_point(problem, symbols: Sequence[sp.Symbol], t: float | None = None, 
     return pt
 
 
+def pivot_columns(A: np.ndarray, rtol: float = 1e-10) -> tuple[list[int], int]:
+    """Gaussian elimination with complete pivoting on a numeric ``k x n`` block.
+
+    Returns the chosen pivot columns in their original order and the rank
+    found (``< k`` when a pivot falls below ``rtol`` of the largest entry).
+    """
+    A = np.array(A, dtype=float)
+    k, n = A.shape
+    rows, cols = list(range(k)), list(range(n))
+    chosen: list[int] = []
+    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
+    for _ in range(k):
+        sub = np.abs(A[np.ix_(rows, cols)])
+        i, j = np.unravel_index(np.argmax(sub), sub.shape)
+        if sub[i, j] <= rtol * scale:
+            break
+        r, c = rows[i], cols[j]
+        chosen.append(c)
+        for rr in rows:
+            if rr != r:
+                A[rr, :] -= A[rr, c] / A[r, c] * A[r, :]
+        rows.remove(r)
+        cols.remove(c)
+    return sorted(chosen), len(chosen)
+
+
 def pivot_split(C: sp.Matrix, q: Sequence[sp.Symbol], point: dict, what: str) -> list[int]:
     """Columns of ``C`` forming a nonsingular block (Remark 1).
 
@@ -72,27 +98,14 @@ def pivot_split(C: sp.Matrix, q: Sequence[sp.Symbol], point: dict, what: str) ->
     k, n = A.shape
     if k > n:
         raise SplitError(f"{what}: {k} constraints for only {n} coordinates")
-    A = A.copy()
-    rows, cols = list(range(k)), list(range(n))
-    chosen = []
-    scale = max(np.max(np.abs(A)), 1e-300)
-    for _ in range(k):
-        sub = np.abs(A[np.ix_(rows, cols)])
-        i, j = np.unravel_index(np.argmax(sub), sub.shape)
-        if sub[i, j] <= 1e-10 * scale:
-            raise SplitError(
-                f"{what} has rank {len(chosen)} < {k} at {({str(s): round(v, 6) for s, v in point.items() if s in q})}: "
-                "no split of the coordinates gives a nonsingular block (condition (16)); check the constraints, "
-                "or pass another initial_guess"
-            )
-        r, c = rows[i], cols[j]
-        chosen.append(c)
-        for rr in rows:
-            if rr != r:
-                A[rr, :] -= A[rr, c] / A[r, c] * A[r, :]
-        rows.remove(r)
-        cols.remove(c)
-    return sorted(chosen)
+    chosen, rank = pivot_columns(A)
+    if rank < k:
+        raise SplitError(
+            f"{what} has rank {rank} < {k} at {({str(s): round(v, 6) for s, v in point.items() if s in q})}: "
+            "no split of the coordinates gives a nonsingular block (condition (16)); check the constraints, "
+            "or pass another initial_guess"
+        )
+    return chosen
 
 
 def extend(

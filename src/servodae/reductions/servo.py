@@ -51,7 +51,7 @@ import sympy as sp
 from ..errors import ModelError
 from ..problems import ServoProblem
 from ..symbolic import DAE, Equation, derivative, tidy
-from .extension import _tilde, extend, roles as _roles, sample_point
+from .extension import _tilde, extend, pivot_columns, roles as _roles, sample_point
 from .minimal import minimal_form, minimal_index5_form, minimal_split
 
 __all__ = ["servo_forms", "servo_index3_form", "servo_exact_form"]
@@ -277,21 +277,8 @@ def _sin_normal(e: sp.Expr) -> sp.Expr:
 
 
 def _pivot_columns(A: np.ndarray) -> list[int]:
-    """Columns of a full-row-rank block by Gaussian elimination with complete pivoting."""
-    A = A.copy()
-    k, n = A.shape
-    rows, cols, chosen = list(range(k)), list(range(n)), []
-    scale = max(np.max(np.abs(A)), 1e-300)
-    for _ in range(k):
-        sub = np.abs(A[np.ix_(rows, cols)])
-        i, j = np.unravel_index(np.argmax(sub), sub.shape)
-        r, c = rows[i], cols[j]
-        if sub[i, j] <= _RTOL * scale:
-            raise ModelError("singular block in the hidden-constraint combination")
-        chosen.append(c)
-        for rr in rows:
-            if rr != r:
-                A[rr, :] -= A[rr, c] / A[r, c] * A[r, :]
-        rows.remove(r)
-        cols.remove(c)
-    return sorted(chosen)
+    """Columns of a full-row-rank numeric block (complete pivoting)."""
+    cols, rank = pivot_columns(A, _RTOL)
+    if rank < A.shape[0]:
+        raise ModelError("singular block in the hidden-constraint combination")
+    return cols

@@ -24,15 +24,44 @@ def _fine(crane, n: int = 41):
 
 
 # -- the registry --------------------------------------------------------------------------
+#: The paper's cranes: a presentation with drawing, units and study.
+PAPER = ["planar", "rotary"]
+
+
 def test_catalogue_and_lookup():
-    assert list(models.CATALOGUE) == ["planar", "rotary"]
+    assert list(models.CATALOGUE) == PAPER + ["chain2", "chain", "absorber", "double_pendulum"]
     assert models.get("planar").name == "planar"
     assert models.get("rotary", tf=25.0).reference.tf == 25.0
+    assert models.get("chain", n=4).name == "chain4" and len(models.get("chain", n=4).mu) == 4
     with pytest.raises(KeyError, match="unknown model 'gantry'.*planar"):
         models.get("gantry")
 
 
 @pytest.mark.parametrize("name", list(models.CATALOGUE))
+def test_catalogue_factories_take_the_maneuver_options(name):
+    """What ``servodae solve NAME --from --to --duration`` passes: every factory
+    has keyword defaults for start, end, t0 and tf, of the model's output size."""
+    from servodae.cli.main import _defaults, _output_names
+
+    fn = models.CATALOGUE[name]
+    d = _defaults(fn)
+    problem = fn(start=d["start"], end=d["end"], tf=d["t0"] + 7.0)
+    assert len(d["start"]) == len(d["end"]) == len(_output_names(problem))
+    assert problem.reference.tf == d["t0"] + 7.0
+    assert problem.description  # what 'servodae models' prints
+
+
+def test_models_command_lists_every_model(capsys):
+    from servodae.cli import main
+
+    assert main(["models"]) == 0
+    out = capsys.readouterr().out
+    heads = [line.split()[0] for line in out.splitlines() if line.endswith(("(the paper's)", "(beyond the paper)"))]
+    assert heads == list(models.CATALOGUE)
+    assert "minimal coordinates mu = (s, l, phi1, phi2)" in out and "crane p = (s, l, y)" in out
+
+
+@pytest.mark.parametrize("name", PAPER)
 def test_catalogue_models_carry_a_presentation(name):
     crane = models.get(name)
     pres = crane.presentation
@@ -54,7 +83,7 @@ def test_units():
 
 
 # -- drawings --------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", list(models.CATALOGUE))
+@pytest.mark.parametrize("name", PAPER)
 def test_catalogue_drawings(tmp_path, name):
     crane = models.get(name)
     fine = _fine(crane)
@@ -123,7 +152,7 @@ def test_a_new_catalogue_crane_gets_a_report_section(monkeypatch):
     assert quick[0].study.fine_points == html.QUICK_POINTS
 
 
-@pytest.mark.parametrize("name", list(models.CATALOGUE))
+@pytest.mark.parametrize("name", PAPER)
 def test_captions_come_from_the_study(name):
     crane = models.get(name)
     fine = _fine(crane)

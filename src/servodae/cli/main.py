@@ -158,6 +158,12 @@ def _defaults(fn) -> dict[str, Any]:
     return {k: p.default for k, p in inspect.signature(fn).parameters.items() if p.default is not inspect.Parameter.empty}
 
 
+def _output_names(problem) -> list[str]:
+    """The prescribed quantities of a problem: a crane's load coordinates
+    ``x``, a servo problem's reference names ``gamma``."""
+    return [s.name for s in (problem.x if hasattr(problem, "x") else problem.gamma)]
+
+
 def load_model(spec: str, start=None, end=None, duration=None):
     """The :class:`~servodae.CraneProblem` named by ``spec``.
 
@@ -179,8 +185,8 @@ def load_model(spec: str, start=None, end=None, duration=None):
         for opt, val, key in (("--from", start, "start"), ("--to", end, "end")):
             if val is not None:
                 if len(val) != dim:
-                    coords = ", ".join(s.name for s in cat[spec]().x)  # the model's own load coordinates
-                    raise UserError(f"{opt} needs {dim} load coordinates ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
+                    coords = ", ".join(_output_names(cat[spec]()))  # the model's own prescribed outputs
+                    raise UserError(f"{opt} needs {dim} values ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
                 kw[key] = tuple(val)
         if duration is not None:
             kw["tf"] = float(d.get("t0", 0.0)) + duration
@@ -574,23 +580,31 @@ def cmd_animate(args) -> int:
 def cmd_models(args) -> int:
     cat = _catalogue()
     for name, fn in cat.items():
-        crane = fn()
+        problem = fn()
         d = _defaults(fn)
         t0, tf = d.get("t0", 0.0), d.get("tf")
-        params = ", ".join(f"{k.name} = {v:g}" for k, v in sorted(crane.params.items(), key=lambda kv: kv[0].name))
+        params = ", ".join(f"{k.name} = {v:g}" for k, v in sorted(problem.params.items(), key=lambda kv: kv[0].name))
         start = ", ".join(f"{v:g}" for v in d.get("start", ()))
         end = ", ".join(f"{v:g}" for v in d.get("end", ()))
-        print(f"{name}\n    {crane.description}")
-        print(
-            f"    crane p = ({', '.join(s.name for s in crane.p)}), load x = ({', '.join(s.name for s in crane.x)}), "
-            f"controls u = ({', '.join(s.name for s in crane.u)})"
-        )
+        pres = getattr(problem, "presentation", None)
+        where = "the paper's" if pres is not None and pres.study is not None else "beyond the paper"
+        print(f"{name}  ({where})\n    {problem.description}")
+        controls = ", ".join(s.name for s in problem.u)
+        if hasattr(problem, "p"):
+            print(f"    crane p = ({', '.join(s.name for s in problem.p)}), load x = ({', '.join(s.name for s in problem.x)}), controls u = ({controls})")
+        else:
+            outputs = ", ".join(f"{g.name} = {sp_str}" for g, sp_str in zip(problem.gamma, map(str, problem.s)))
+            print(f"    minimal coordinates mu = ({', '.join(s.name for s in problem.mu)}), outputs {outputs}, controls u = ({controls})")
         print(f"    parameters: {params}")
+        outs = ", ".join(_output_names(problem))
         print(
-            f"    default maneuver: load from ({start}) to ({end}) m in t = {t0:g} ... {tf:g} s "
+            f"    default maneuver: ({outs}) from ({start}) to ({end}) in t = {t0:g} ... {tf:g} s "
             f"({d.get('profile', '')} profile); change with --from X,.. --to X,.. --duration T"
         )
-    print("\nA model of your own: a Python file with def problem() returning a servodae.CraneProblem (see examples/user_crane.py).")
+    print(
+        "\nA model of your own: a Python file with def problem() returning a servodae.CraneProblem "
+        "(see examples/user_crane.py) or a servodae.ServoProblem (see examples/chain.py)."
+    )
     return 0
 
 
@@ -611,7 +625,7 @@ Dynamics 36 (2016) 295-321.
 
 EXAMPLES = """\
 examples:
-  servodae models                                  list the example cranes
+  servodae models                                  list the example models
   servodae solve planar --method flat --out ref.csv
   servodae solve planar --dt 0.01 --out be.csv --plot be.png
   servodae solve rotary --method radau --dt 0.1 --verify
@@ -624,8 +638,8 @@ Run 'servodae COMMAND --help' for the options of a command.
 """
 
 MODEL_HELP = (
-    "catalogue name (planar, rotary; see 'servodae models') or the path of a Python file "
-    "that defines problem() returning a servodae.CraneProblem"
+    "catalogue name (planar, rotary, chain2, chain, absorber, double_pendulum; see 'servodae models') or the path "
+    "of a Python file that defines problem() returning a servodae.CraneProblem or ServoProblem"
 )
 
 

@@ -1,10 +1,21 @@
 """Catalogue of example systems with the seed paper's data.
 
-``planar()`` -- planar overhead crane (Sect. 6), ``rotary()`` -- rotary crane
-(Sect. 7).  Both are derived from their kinetic and potential energies by
-Lagrange's equations, with the minimal coordinates of Sects. 6.3 and 7.3 as
-coordinate maps.  ``get(name)`` looks a model up by name; ``CATALOGUE`` lists
-them for the command line and the report.
+The paper's two cranes: ``planar()`` -- planar overhead crane (Sect. 6),
+``rotary()`` -- rotary crane (Sect. 7).  Both are derived from their kinetic
+and potential energies by Lagrange's equations, with the minimal coordinates
+of Sects. 6.3 and 7.3 as coordinate maps.
+
+Beyond the paper, servo problems its method covers (Sects. 2-4) but its
+cranes do not exercise: ``chain2`` and ``chain`` (``n`` masses coupled by
+springs, index ``2n + 1``, purely tangential realization), ``absorber`` (the
+planar crane with a spring-damper absorber on the trolley: internal dynamics,
+Remark 6) and ``double_pendulum`` (hook and load on two ropes, index 7, a
+:class:`~servodae.ServoProblem` in minimal coordinates).
+
+``get(name)`` looks a model up by name; :data:`CATALOGUE` lists them all for
+the command line and the report: a model whose presentation carries a study
+(the paper's cranes) gets a section of its figures, the others are the
+report's "Beyond the paper" cases (:mod:`servodae.report.beyond`).
 
 Each model is one module here whose factory returns the problem with its
 ``presentation`` (:class:`servodae.report.presentation.Presentation`: the
@@ -20,25 +31,48 @@ from __future__ import annotations
 
 from typing import Callable
 
-from ..problems import CraneProblem
+from ..problems import CraneProblem, ServoProblem
 from ._common import GRAVITY
+from .absorber import absorber_crane
+from .chain import chain, two_mass_chain
+from .double_pendulum import double_pendulum_crane
 from .planar import planar
 from .rotary import rotary
 
-__all__ = ["planar", "rotary", "get", "CATALOGUE", "GRAVITY"]
+__all__ = [
+    "planar",
+    "rotary",
+    "chain",
+    "two_mass_chain",
+    "absorber_crane",
+    "double_pendulum_crane",
+    "get",
+    "CATALOGUE",
+    "GRAVITY",
+]
 
-#: Name -> factory, in the order of the paper (``servodae models``, the
-#: report's sections; ``servodae reproduce --quick`` uses the first).
-CATALOGUE: dict[str, Callable[..., CraneProblem]] = {
+#: Name -> factory: the paper's cranes first, in its order (``servodae
+#: reproduce --quick`` uses the first), then the models beyond it
+#: (``servodae models``, ``servodae solve NAME``, the report).
+CATALOGUE: dict[str, Callable[..., CraneProblem | ServoProblem]] = {
     "planar": planar,
     "rotary": rotary,
+    "chain2": two_mass_chain,
+    "chain": chain,
+    "absorber": absorber_crane,
+    "double_pendulum": double_pendulum_crane,
 }
 
 
-def get(name: str, **kw) -> CraneProblem:
-    """A catalogue model by name (``"planar"``, ``"rotary"``); ``kw`` go to
-    its factory (maneuver ``start``, ``end``, ``t0``, ``tf``, ``profile``,
-    parameter values)."""
+def get(name: str, **kw) -> CraneProblem | ServoProblem:
+    """A catalogue model by name (``"planar"``, ``"rotary"``, ``"chain2"``,
+    ``"chain"``, ``"absorber"``, ``"double_pendulum"``); ``kw`` go to its
+    factory (maneuver ``start``, ``end``, ``t0``, ``tf``, ``profile``,
+    parameter values; ``n`` for ``chain``).
+
+    >>> get("chain", n=4).name
+    'chain4'
+    """
     try:
         factory = CATALOGUE[name]
     except KeyError:

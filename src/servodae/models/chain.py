@@ -57,7 +57,7 @@ def chain(
     if rest_order is None and profile == "smoothstep":
         rest_order = 2 * n  # the relative degree of x_n
     kw = {} if rest_order is None else {"rest_order": rest_order}
-    return ServoProblem.from_energies(
+    problem = ServoProblem.from_energies(
         x,
         T,
         V,
@@ -69,8 +69,21 @@ def chain(
         initial_guess={xi.name: float(start[0]) for xi in x},
         name=f"chain{n}",
     )
+    problem.description = f"{n} masses coupled by springs, force F on mass 1, position of mass {n} prescribed (index {2 * n + 1})"
+    return problem
 
 
-def two_mass_chain(**kw) -> ServoProblem:
-    """The two-mass chain (index 5): :func:`chain` with ``n = 2``."""
-    return chain(2, **kw)
+def two_mass_chain(
+    *,
+    start: tuple = (0.0,),
+    end: tuple = (1.0,),
+    t0: float = 0.0,
+    tf: float = 5.0,
+    profile: str = "smoothstep",
+    rest_order: int | None = None,
+    masses=None,
+    k: float = 4.0,
+) -> ServoProblem:
+    """The two-mass chain (index 5): :func:`chain` with ``n = 2``; its exact
+    inverse is ``F = (m1 m2 / k) y'''' + (m1 + m2) y''``."""
+    return chain(2, start=start, end=end, t0=t0, tf=tf, profile=profile, rest_order=rest_order, masses=masses, k=k)

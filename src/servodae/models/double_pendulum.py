@@ -21,7 +21,14 @@ __all__ = ["double_pendulum_crane"]
 
 
 def double_pendulum_crane(
-    *, start=(0.0, -4.0), end=(3.0, -2.0), t0: float = 0.0, tf: float = 5.0, rest_order: int = 6, **params: float
+    *,
+    start=(0.0, -4.0),
+    end=(3.0, -2.0),
+    t0: float = 0.0,
+    tf: float = 5.0,
+    profile: str = "smoothstep",
+    rest_order: int = 6,
+    **params: float,
 ) -> ServoProblem:
     """The double-pendulum crane (index 7).
 
@@ -46,7 +53,7 @@ def double_pendulum_crane(
     values = dict(m_t=10.0, J=0.1, r=0.1, m_h=20.0, m=100.0, L2=1.0, g=GRAVITY)
     values.update(params)
     hook_depth = -float(start[1]) - values["L2"]
-    return ServoProblem.from_energies(
+    problem = ServoProblem.from_energies(
         coords,
         T,
         V,
@@ -54,8 +61,10 @@ def double_pendulum_crane(
         controls=[F_t, M_w],
         generalized_forces=[F_t, M_w / r, 0, 0],
         params=values,
-        reference=rest_to_rest(start, end, t0, tf, profile="smoothstep", rest_order=rest_order),
+        reference=rest_to_rest(start, end, t0, tf, profile=profile, **({"rest_order": rest_order} if profile == "smoothstep" else {})),
         initial_guess={"s": start[0], "l": hook_depth, "phi1": 0.0, "phi2": 0.0},
         gamma=["x_d", "z_d"],
         name="double_pendulum",
     )
+    problem.description = "planar crane with a hook and the load on a second rope (double pendulum): index 7, load (x, z) prescribed"
+    return problem

@@ -11,7 +11,7 @@ import sympy as sp
 
 import servodae
 from servodae import DAE, Equation, SplitError, derivative, symbol
-from servodae.analysis.index import differentiation_index
+from servodae.analysis import differentiation_index
 
 x, y, lam = symbol("x"), symbol("y"), symbol("lambda")
 m, g, L = symbol("m"), symbol("g"), symbol("L")

@@ -38,3 +38,23 @@ def test_stored_index_is_the_differentiation_index(problems, model, form):
         pytest.skip(f"{form} does not apply to {model}")
     dae = red.build(problem)
     assert differentiation_index(dae, max_index=9) == dae.index, dae.name
+
+
+# -- the double-pendulum crane (index 7): a mixed realization ------------------------------------
+@pytest.fixture(scope="module")
+def double_pendulum():
+    return servodae.models.double_pendulum_crane()
+
+
+def test_double_pendulum_index_seven_found_and_reduced(double_pendulum):
+    """Three rounds of minimal extension, each form with its true index; the
+    projection form of a mixed realization loses more than two levels
+    (``C M^-1 B^T`` has rank 1: 7 -> 3), and says so."""
+    forms = servodae.reductions.servo_forms(double_pendulum)
+    assert [f.index for f in forms] == [7, 5, 3, 1]
+    assert differentiation_index(double_pendulum, max_index=9) == 7
+    for name in ("minimal", "projection", "minimal-index5"):
+        dae = REDUCTIONS[name].build(double_pendulum)
+        assert differentiation_index(dae, max_index=9) == dae.index, (name, dae.name)
+    assert REDUCTIONS["minimal"].build(double_pendulum).index == 3
+    assert REDUCTIONS["projection"].build(double_pendulum).index == 3

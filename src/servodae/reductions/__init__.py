@@ -21,6 +21,7 @@ from typing import Callable
 from ..errors import ModelError
 from ..problems import CraneProblem, ServoProblem
 from ..symbolic import DAE
+from ..symbolic.index import dae_index
 from .crane import crane_blocks, extended_form, flat_form, hessenberg_form, index5_form, redundant_form
 from .extension import extend, null_space_basis, pivot_split, sample_point
 from .minimal import minimal_form, minimal_form_from_extended, minimal_index5_form, minimal_split
@@ -129,8 +130,11 @@ def _index5(problem) -> DAE:
 def _projection(problem) -> DAE:
     dae = projection_form(_servo(problem), split=_split(problem))
     if isinstance(problem, ServoProblem):
-        # the projection removes one level of the index, two like one minimal extension
-        index = servo_forms(problem)[0].index - 2
+        # (P2) replaces C mu'' by the servo constraints on acceleration level:
+        # for a purely tangential realization (C M^-1 B^T = 0, the chains)
+        # that lowers the index by two, for a mixed one by more (the
+        # double-pendulum crane: 7 -> 3).  Computed, never guessed.
+        index = problem.cache("_projection_index", lambda: dae_index(dae, max_index=servo_forms(problem)[0].index))
         if index != dae.index:
             dae = dae.replace(index=index, name=dae.name.replace("index-3", f"index-{index}"))
     return dae

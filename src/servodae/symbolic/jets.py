@@ -77,11 +77,50 @@ def diff_t(expr, time_dependent: Iterable[sp.Symbol]):
     bases = {base_of(s) for s in time_dependent}
     if isinstance(expr, sp.MatrixBase):
         return expr.applyfunc(lambda e: diff_t(e, bases))
+    expr = sp.sympify(expr)
+    free = sorted((s for s in expr.free_symbols if base_of(s) in bases), key=str)
+    if not free:
+        return sp.S.Zero
+    if _se is not None and _se_safe(expr):
+        return _diff_t_se(expr, free)
     out = sp.S.Zero
-    for s in expr.free_symbols:
-        if base_of(s) in bases:
-            out += sp.diff(expr, s) * derivative(s, 1)
+    for s in free:
+        out += sp.diff(expr, s) * derivative(s, 1)
     return out
+
+
+# Differentiation in SymEngine (C++), measured: the servo forms of the
+# rotary crane in minimal coordinates take 4.0 s instead of 10.9 s, with
+# identical expressions (the results are converted back and SymPy's
+# constructors put them in its canonical form).  For the large hidden
+# constraints of the double-pendulum crane the conversion back costs about
+# what it saves.  SymEngine knows no assumptions: symbols are matched back
+# by name.  Without SymEngine, or for functions outside the elementary ones
+# below, SymPy differentiates.
+try:  # pragma: no cover - the import is environment-dependent
+    import symengine as _se
+except ImportError:  # pragma: no cover
+    _se = None
+
+_SE_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.exp, sp.log)
+
+
+def _se_safe(expr: sp.Expr) -> bool:
+    if not all(isinstance(f, _SE_FUNCTIONS) for f in expr.atoms(sp.Function)):
+        return False
+    names = [s.name for s in expr.free_symbols]
+    return len(names) == len(set(names))  # symbols are matched back by name
+
+
+def _diff_t_se(expr: sp.Expr, free: list[sp.Symbol]) -> sp.Expr:
+    E = _se.sympify(expr)
+    by_name = {sp.Symbol(s.name): s for s in expr.free_symbols}
+    out = _se.Integer(0)
+    for s in free:
+        d = derivative(s, 1)
+        by_name[sp.Symbol(d.name)] = d
+        out = out + E.diff(_se.Symbol(s.name)) * _se.Symbol(d.name)
+    return sp.sympify(out).xreplace(by_name)
 
 
 def tidy(expr):

@@ -7,6 +7,7 @@ package per stage:
 1. **Problems** (:mod:`servodae.problems`) -- a :class:`CraneProblem`
    (redundant coordinates, (2a)-(2c)) or :class:`ServoProblem` (minimal
    coordinates, (1a)-(1b)) derived from energies by Lagrange's equations;
+   :func:`from_mechanics` takes a model of ``sympy.physics.mechanics``;
    :mod:`servodae.models` has the planar and rotary cranes of the paper and
    :mod:`servodae.trajectories` the reference paths.
 2. **Reductions** (:mod:`servodae.reductions`) -- :func:`extended_form` (4),
@@ -48,6 +49,7 @@ from .errors import (
 # symbolic building blocks and problems
 from .symbolic import DAE, Equation, derivative, diff_t, symbol
 from .problems import Condition, CraneProblem, ServoProblem, lagrange_equations
+from .problems.mechanics import from_mechanics
 from .trajectories import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
 
 # reductions
@@ -108,6 +110,7 @@ __all__ = [
     "CraneProblem",
     "ServoProblem",
     "lagrange_equations",
+    "from_mechanics",
     "Trajectory",
     "PiecewisePolynomial",
     "rest_to_rest",

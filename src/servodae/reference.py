@@ -128,8 +128,9 @@ def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
     if isinstance(crane, ServoProblem):
         for s in crane.mu:
             st[s] = vals[s.name][k]
-            st[derivative(s)] = vals[s.name + "_hat"][k]
-            st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
+            st[derivative(s)] = (vals[s.name + "_hat"] if s.name + "_hat" in vals else vals[s.name + "_dot"])[k]
+            if s.name + "_tilde" in vals:  # not for the internal dynamics, differential in the last round
+                st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
         for s in crane.u:
             st[s] = vals[s.name][k]
         return st
@@ -452,7 +453,10 @@ class InternalDynamicsReference(_Reference):
 def exact_reference(problem, initial: dict | None = None):
     """The reference of ``problem``: :class:`FlatReference` when it is
     differentially flat, :class:`InternalDynamicsReference` for a crane with
-    internal dynamics (``a < n - a``)."""
+    internal dynamics (``a < n - a``) or a servo problem whose index-1 form
+    keeps differential coordinates."""
     if isinstance(problem, CraneProblem) and problem.a < len(problem.p):
+        return InternalDynamicsReference(problem, initial)
+    if isinstance(problem, ServoProblem) and formulation(problem, "flat").nq:  # not flat: internal dynamics
         return InternalDynamicsReference(problem, initial)
     return FlatReference(problem)

@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 import sympy as sp
+from sympy.core.function import AppliedUndef
 
 from ..errors import DimensionError, ModelError, ParameterError
 from ..symbolic import derivative, symbol
@@ -64,22 +65,65 @@ def gamma_jets(gamma: Sequence[sp.Symbol], order: int = GAMMA_ORDER) -> list[sp.
     return [sp.Matrix([derivative(s, k) for s in gamma]) for k in range(order + 1)]
 
 
+def _time_function_name(e) -> str | None:
+    """The name of ``e`` when it is a function of time alone, ``s(t)`` (a
+    ``sympy.physics.mechanics.dynamicsymbols`` coordinate), else ``None``."""
+    if isinstance(e, AppliedUndef) and len(e.args) == 1 and isinstance(e.args[0], sp.Symbol):
+        return e.func.__name__
+    return None
+
+
+def _jet_of(e):
+    """Servodae's jet symbol of a time function or of its time derivative:
+    ``s(t) -> s``, ``s'(t) -> s_dot``, ``s''(t) -> s_ddot``; ``None`` for
+    anything else."""
+    name = _time_function_name(e)
+    if name is not None:
+        return symbol(name)
+    if isinstance(e, sp.Derivative):
+        name = _time_function_name(e.expr)
+        if name is not None and all(v == e.expr.args[0] for v in e.variables):
+            return derivative(symbol(name), e.derivative_count)
+    return None
+
+
 def _real(expr):
-    """``expr`` with every SymPy symbol replaced by servodae's real symbol of
-    the same name: a model may be written with plain ``sympy.Symbol``s."""
+    """``expr`` in servodae's symbols: every SymPy symbol replaced by
+    servodae's real symbol of the same name (a model may be written with
+    plain ``sympy.Symbol``s), and every function of time ``s(t)`` and its
+    time derivatives ``s'(t), s''(t)`` (``dynamicsymbols`` of
+    ``sympy.physics.mechanics``) by the jet symbols ``s, s_dot, s_ddot``."""
     expr = sp.sympify(expr)
+    timed = {}
+    for e in expr.atoms(sp.Derivative, AppliedUndef):
+        jet = _jet_of(e)
+        if jet is None:
+            raise ModelError(
+                f"cannot read {e} as a coordinate, a control or a time derivative of one: servodae takes "
+                "functions of time alone, s(t), and their derivatives with respect to time"
+            )
+        timed[e] = jet
+    if timed:
+        expr = expr.xreplace(timed)
     plain = {s: symbol(s.name) for s in expr.free_symbols if isinstance(s, sp.Symbol) and s != symbol(s.name)}
     return expr.xreplace(plain) if plain else expr
 
 
+def _as_symbol(s, what: str) -> sp.Symbol:
+    """One coordinate (control, name): a string, a SymPy symbol or a function
+    of time ``s(t)``, as servodae's real symbol of its name."""
+    if isinstance(s, str):
+        return symbol(s)
+    name = _time_function_name(s)
+    if name is not None:
+        return symbol(name)
+    if not isinstance(s, sp.Symbol):
+        raise ModelError(f"{what} must be SymPy symbols, names or functions of time (dynamicsymbols), got {s!r}")
+    return symbol(s.name)  # plain sympy.Symbol -> servodae's real symbol
+
+
 def _as_symbols(seq, what: str) -> tuple[sp.Symbol, ...]:
-    out = []
-    for s in seq:
-        if isinstance(s, str):
-            s = symbol(s)
-        if not isinstance(s, sp.Symbol):
-            raise ModelError(f"{what} must be SymPy symbols or names, got {s!r}")
-        out.append(symbol(s.name))  # plain sympy.Symbol -> servodae's real symbol
+    out = [_as_symbol(s, what) for s in seq]
     if len(set(out)) != len(out):
         raise ModelError(f"{what} contains a symbol twice: {out}")
     return tuple(out)
@@ -99,7 +143,7 @@ def _column(expr, n: int | None, what: str) -> sp.Matrix:
 def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
     out: dict[sp.Symbol, float] = {}
     for k, v in (params or {}).items():
-        key = symbol(k) if isinstance(k, str) else symbol(getattr(k, "name", str(k)))
+        key = _as_symbol(k, "parameter names") if isinstance(k, (str, sp.Basic)) else symbol(str(k))
         try:
             val = float(v)
         except (TypeError, ValueError):
@@ -111,7 +155,7 @@ def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
 
 
 def _initial_guess(values: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
-    out = {symbol(k) if isinstance(k, str) else symbol(k.name): float(v) for k, v in (values or {}).items()}
+    out = {_as_symbol(k, "initial_guess keys"): float(v) for k, v in (values or {}).items()}
     bad = {s.name: v for s, v in out.items() if not np.isfinite(v)}
     if bad:
         raise ParameterError(f"initial_guess {bad} is not finite; give finite values near the start of the motion")

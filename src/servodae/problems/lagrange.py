@@ -10,7 +10,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..symbolic import derivative, symbol
-from .base import _column, _real
+from .base import _as_symbol, _column, _real
 
 __all__ = ["lagrange_equations"]
 
@@ -19,7 +19,8 @@ def lagrange_equations(T, V, q: Sequence[sp.Symbol]) -> tuple[sp.Matrix, sp.Matr
     """Mass matrix and force vector of Lagrange's equations.
 
     For kinetic energy ``T(q, q_dot)`` (quadratic in ``q_dot``) and potential
-    energy ``V(q)``, Lagrange's equations
+    energy ``V(q)`` (in servodae's jet symbols ``q, q_dot``, in plain SymPy
+    symbols of those names, or in functions of time ``q(t), q'(t)``), Lagrange's equations
     ``d/dt dT/dq_dot - dT/dq + dV/dq = Q`` are written as ``M q'' = f + Q`` with
 
         M = d^2 T / dq_dot^2,
@@ -30,7 +31,7 @@ def lagrange_equations(T, V, q: Sequence[sp.Symbol]) -> tuple[sp.Matrix, sp.Matr
     M : Matrix, shape (n, n)
     f : Matrix, shape (n, 1)
     """
-    q = [symbol(s.name) if isinstance(s, sp.Symbol) else symbol(s) for s in q]
+    q = [_as_symbol(s, "coordinates q") for s in q]
     qd = sp.Matrix([derivative(s) for s in q])
     T = _real(T)
     V = _real(V)

@@ -108,3 +108,19 @@ def test_missing_pandas_says_how_to_install(be, monkeypatch):
     monkeypatch.setitem(sys.modules, "pandas", None)
     with pytest.raises(ImportError, match=r"servodae\[data\]"):
         be.to_pandas()
+
+
+def test_readme_pandas_example_runs(tmp_path):
+    import re
+    import subprocess
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "to_pandas()" in b)
+    res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    first, second = res.stdout.strip().splitlines()
+    assert first.split()[1] == "N" and 0 < float(first.split()[0]) < 3
+    assert -146 < float(second) < -79  # M_w stays between its extremes of the maneuver
+    assert {p.name for p in tmp_path.iterdir()} == {"planar.parquet", "planar.nc"}
+    assert pd.read_parquet(tmp_path / "planar.parquet").attrs["units"]["M_w"] == "N m"

@@ -349,3 +349,19 @@ def test_refusals_for_cranes():
         )
     with pytest.raises(ModelError, match="dynamicsymbols"):
         ServoProblem([s.diff(), l], sp.eye(2), [0, 0], [[1, 0]], [l], [F_t])
+
+
+def test_readme_mechanics_example_runs(tmp_path):
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "from_mechanics(" in b)
+    res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    first, second = res.stdout.strip().splitlines()
+    assert first == "Matrix([[m_t, 0], [0, J/r**2]]) Matrix([[1, 0], [0, 1/r]])"
+    m_w0, err = map(float, second.split())
+    assert abs(m_w0 + 98.1) < 1e-9 and 11.0 < err < 12.0  # as the README's own crane: 11.5 N

@@ -13,8 +13,8 @@ import sympy as sp
 from sympy.physics.mechanics import (
     Force,
     KanesMethod,
-    Lagrangian,
     LagrangesMethod,
+    Lagrangian,
     Particle,
     PinJoint,
     Point,
@@ -28,7 +28,14 @@ from sympy.physics.mechanics import (
 )
 
 import servodae
-from servodae import CraneProblem, ModelError, ServoProblem, derivative, from_mechanics, symbol
+from servodae import (
+    CraneProblem,
+    ModelError,
+    ServoProblem,
+    derivative,
+    from_mechanics,
+    symbol,
+)
 from servodae.models.chain import chain
 
 PLANAR = dict(m_t=10.0, m=100.0, J=0.1, r=0.1, g=9.81)
@@ -183,7 +190,7 @@ def test_coordinate_map_with_dynamic_symbols(planar_pair):
 
 
 def test_rotary_crane_from_a_system():
-    system, (ph, s, l, x, y, z, M_b, F_t, M_w) = rotary_system()
+    system, (*_, x, y, z, M_b, F_t, M_w) = rotary_system()
     cat = servodae.models.rotary()
     prob = from_mechanics(
         system, load=[x, y, z], controls=[M_b, F_t, M_w], params=ROTARY,
@@ -199,7 +206,7 @@ def test_rotary_crane_from_a_system():
 
 
 def test_two_mass_chain_from_kanes_method_with_relative_speeds():
-    km, (x1, x2, F) = chain_kane()
+    km, (x1, x2, _) = chain_kane()
     m1, m2 = sp.symbols("m1 m2")
     assert km.mass_matrix == sp.Matrix([[m1 + m2, m2], [m2, m2]])  # Kane's, in u' = (x1'', x2'' - x1'')
     cat = chain(2)
@@ -259,7 +266,7 @@ def test_cart_pendulum_solves_and_a_forward_simulation_follows(cart_pendulum):
 
 
 def test_cart_pendulum_backward_euler_converges_with_order_one(cart_pendulum):
-    *_, prob, ref = cart_pendulum
+    *_, prob, _ = cart_pendulum
     errs = [servodae.solve(prob, "be-minimal", dt=dt).errors()["F"] for dt in (0.02, 0.01)]
     order = np.log2(errs[0] / errs[1])
     assert 0.8 < order < 1.2, errs
@@ -315,13 +322,13 @@ def _carts(extra_load=None, kane=False):
 
 
 def test_refusals_name_the_problem():
-    lm, (x1, x2, F, T_ext) = _carts(lambda F, T: T)
+    lm, (_, x2, F, _) = _carts(lambda F, T: T)
     with pytest.raises(ModelError, match=r"functions of time \['T_ext'\].*neither coordinates"):
         from_mechanics(lm, outputs=[x2], controls=[F])
-    lm, (x1, x2, F, _) = _carts(lambda F, T: F**2)
+    lm, (_, x2, _, _) = _carts(lambda F, T: F**2)
     with pytest.raises(ModelError, match="linearly"):
         from_mechanics(lm, outputs=[x2])
-    lm, (x1, x2, F, _) = _carts()
+    lm, (_, x2, _, _) = _carts()
     with pytest.raises(ModelError, match="give outputs"):
         from_mechanics(lm)
     with pytest.raises(ModelError, match="coordinates only"):
@@ -358,8 +365,8 @@ def test_readme_mechanics_example_runs(tmp_path):
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "from_mechanics(" in b)
-    res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.DOTALL) if "from_mechanics(" in b)
+    res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600, check=False)
     assert res.returncode == 0, res.stderr
     first, second = res.stdout.strip().splitlines()
     assert first == "Matrix([[m_t, 0], [0, J/r**2]]) Matrix([[1, 0], [0, 1/r]])"

@@ -20,8 +20,9 @@ def lagrange_equations(T, V, q: Sequence[sp.Symbol]) -> tuple[sp.Matrix, sp.Matr
 
     For kinetic energy ``T(q, q_dot)`` (quadratic in ``q_dot``) and potential
     energy ``V(q)`` (in servodae's jet symbols ``q, q_dot``, in plain SymPy
-    symbols of those names, or in functions of time ``q(t), q'(t)``), Lagrange's equations
-    ``d/dt dT/dq_dot - dT/dq + dV/dq = Q`` are written as ``M q'' = f + Q`` with
+    symbols of those names, or in functions of time ``q(t), q'(t)``),
+    Lagrange's equations ``d/dt dT/dq_dot - dT/dq + dV/dq = Q`` are written
+    as ``M q'' = f + Q`` with
 
         M = d^2 T / dq_dot^2,
         f = dT/dq - (d/dq dT/dq_dot) q_dot - dV/dq.

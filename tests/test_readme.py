@@ -16,6 +16,7 @@ def test_readme_python_example_runs(tmp_path):
     m_w0, err_ft = map(float, res.stdout.split()[:2])
     assert m_w0 == -98.1 or abs(m_w0 + 98.1) < 1e-9  # winch torque at rest: -r m g
     assert 0 < err_ft < 20  # backward Euler at dt = 0.01: O(dt) error in F_t (about 11.5 N)
+    assert res.stdout.splitlines()[1] == "['rope length l', 'cable force l*lambda']"  # derived sign conditions
     assert (tmp_path / "my_crane.csv").read_text().startswith("t,s,l,x,z,F_t,M_w,lambda")
 
 

@@ -323,7 +323,7 @@ def _without_conditions(crane: CraneProblem) -> CraneProblem:
     return CraneProblem(
         crane.p, crane.x, crane.M, crane.f, crane.B1, crane.g, crane.u, lam=crane.lam, gamma=crane.gamma,
         params=crane.params, reference=crane.reference, minimal=crane.minimal, initial_guess=crane.initial_guess,
-        name=crane.name, description=crane.description, minimal_split=crane.minimal_split,
+        name=crane.name, description=crane.description, minimal_split=crane.minimal_split, derive_conditions=False,
     )
 
 

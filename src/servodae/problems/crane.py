@@ -6,6 +6,9 @@ coordinates ``q = (p, x)`` (crane ``p``, load ``x``), holonomic constraints
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
+import warnings
 from functools import cached_property
 
 import numpy as np
@@ -13,11 +16,121 @@ import sympy as sp
 
 from ..errors import DimensionError, ModelError, ParameterError
 from ..symbolic import derivative, diff_t, symbol, tidy
-from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
+from .base import Condition, ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
 from .lagrange import _input_matrix, lagrange_equations
 from .servo import ServoProblem
 
-__all__ = ["CraneProblem"]
+__all__ = ["CraneProblem", "NoConditionsWarning", "rope_conditions"]
+
+
+class NoConditionsWarning(UserWarning):
+    """A crane declares no sign conditions and none could be derived from its
+    constraints: nothing tells a solution from its mirror image."""
+
+
+def _outside_stacklevel() -> int:
+    """The ``stacklevel`` of a warning that points at the first caller
+    outside this package's problem constructors (``from_energies``, copies)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+def _sum_of_squares(D: sp.Expr, x: tuple[sp.Symbol, ...], params: dict) -> bool:
+    """Whether ``D`` is provably nonnegative: SymPy's assumptions on the real
+    symbols, or ``D`` quadratic in the load coordinates ``x`` with a constant
+    positive definite Hessian ``H`` whose minimum ``D(x*)`` vanishes, so that
+    ``D = (x - x*)^T H (x - x*) / 2 >= 0``."""
+    if D.is_nonnegative:
+        return True
+    X = sp.Matrix(x)
+    grad = sp.Matrix([D]).jacobian(X).T
+    H = grad.jacobian(X).applyfunc(tidy)
+    if H.free_symbols - set(params):
+        return False  # not quadratic in x with a constant Hessian
+    Hn = np.array(H.subs(params).evalf(), dtype=float)
+    if not np.all(np.isfinite(Hn)) or np.linalg.eigvalsh((Hn + Hn.T) / 2).min() <= 0:
+        return False
+    xstar = X - H.LUsolve(grad)  # exact: D is quadratic in x
+    return tidy(D.xreplace(dict(zip(x, xstar)))) == 0
+
+
+def rope_conditions(problem: CraneProblem) -> list[Condition]:
+    r"""The sign conditions implied by the model's rope constraints.
+
+    A holonomic constraint of the form
+
+    .. math:: g_i = c \, (D(p, x) - \rho^2), \qquad D \ge 0,
+
+    with ``c`` a constant, ``rho`` a crane coordinate (the rope length) or a
+    parameter and ``D`` a squared distance (provably nonnegative, e.g.
+    ``|x - P(p)|^2``) describes a rope of length ``|rho|``.  Lagrange's
+    equations give the load the constraint force ``-G2^T lambda_i = -2 c
+    lambda_i (x - P)``: it pulls the load towards the suspension point
+    exactly when ``c lambda_i rho > 0`` for ``rho > 0``, and its magnitude is
+    ``|2 c lambda_i| rho``.  Two conditions follow, which the mirror solution
+    (``rho < 0``, or a cable that pushes as under an upward "gravity"
+    ``g < 0``) violates:
+
+    * ``rho > 0`` (rope length), if ``rho`` is a coordinate;
+    * ``2 c lambda_i rho > 0`` (the cable force, in newtons: a rope can only pull).
+
+    Parameters
+    ----------
+    problem : CraneProblem
+
+    Returns
+    -------
+    list of Condition
+        Empty when no constraint has this form.
+
+    References
+    ----------
+    Seed paper, Sect. 6.1 (``l > 0`` and a positive cable force ``lambda l``
+    for the overhead crane).
+    """
+    out: list[Condition] = []
+    coords = set(problem.p)
+    for i, (gi, lam) in enumerate(zip(problem.g, problem.lam)):
+        e = sp.expand(gi)
+        for rho in [*problem.p, *sorted(problem.params, key=lambda s: s.name)]:
+            poly = e.as_poly(rho) if e.has(rho) else None
+            if poly is None or poly.degree() != 2:
+                continue
+            c2, c1 = poly.coeff_monomial(rho**2), poly.coeff_monomial(rho)
+            if c1 != 0 or c2.free_symbols - set(problem.params):
+                continue
+            c = -c2
+            cval = float(c.subs(problem.params))
+            if not np.isfinite(cval) or cval == 0:
+                continue
+            D = tidy((e + c * rho**2) / c)
+            if D.has(rho) or not _sum_of_squares(D, problem.x, problem.params):
+                continue
+            con = f"g_{i + 1} = {gi}" if problem.m > 1 else f"{gi}"
+            if rho in coords:
+                out.append(
+                    Condition(
+                        rho,
+                        f"rope length {rho.name}",
+                        f"{rho.name} is the length of the rope in the constraint {con} = 0; {rho.name} < 0 is the "
+                        f"mirror image of the rope: give an initial_guess with {rho.name} > 0",
+                    )
+                )
+            force = 2 * c * lam * rho
+            out.append(
+                Condition(
+                    force,
+                    f"cable force {force}",
+                    f"the rope of the constraint {con} = 0 can only pull; at rest it carries the load's weight, so check "
+                    "the sign of gravity in the potential energy (gravity must pull the load away from the suspension "
+                    "point), else lower the load more slowly or lengthen the maneuver",
+                )
+            )
+            break
+    return out
 
 
 class CraneProblem(ProblemBase):
@@ -63,6 +176,13 @@ class CraneProblem(ProblemBase):
         branch (e.g. ``l > 0``) and the pivots of Remark 1.
     conditions : sequence of Condition
         Quantities that must stay positive (cable tension, rope length).
+        The conditions implied by the constraints are added to them
+        (:func:`rope_conditions`: rope length and cable force of every
+        constraint ``c (|x - P(p)|^2 - l^2)``); a crane with none at all
+        gives a :class:`NoConditionsWarning`.
+    derive_conditions : bool, optional
+        ``False``: only the declared ``conditions`` (no derived ones, no
+        warning), e.g. to follow a solution past the point where a condition fails.
     name : str, optional
         Name of the model, in messages and cache keys.
     description : str, optional
@@ -93,6 +213,7 @@ class CraneProblem(ProblemBase):
         name: str = "crane",
         description: str = "",
         minimal_split=None,
+        derive_conditions: bool = True,
     ):
         self.name = name
         self.minimal_split = None if minimal_split is None else _as_symbols(minimal_split, "minimal_split")
@@ -139,12 +260,23 @@ class CraneProblem(ProblemBase):
         self.params = _params(params)
         self.reference = reference
         self.initial_guess = _initial_guess(initial_guess)
-        self.conditions = tuple(dataclasses.replace(c, expr=_real(c.expr)) for c in conditions)
+        self.declared_conditions = tuple(dataclasses.replace(c, expr=_real(c.expr)) for c in conditions)
+        self.conditions = self.declared_conditions
         self.minimal = None
         if minimal is not None:
             mu, phi = minimal
             self.minimal = (_as_symbols(mu, "minimal coordinates mu"), _real(_column(phi, n, "coordinate map phi")))
         self._check_structure()
+        if derive_conditions:
+            self.conditions = self.declared_conditions + tuple(self._new_conditions(rope_conditions(self)))
+        if derive_conditions and not self.conditions:
+            warnings.warn(
+                f"crane {self.name!r} declares no sign conditions (conditions=[servodae.Condition(expr, quantity, remedy)]) "
+                "and none follow from its constraints: nothing rules out a mirror solution (a negative rope length, "
+                "a cable that pushes); declare the quantities that must stay positive",
+                NoConditionsWarning,
+                stacklevel=_outside_stacklevel(),
+            )
         self._check_physical()
         self._check_reference()
 
@@ -275,6 +407,40 @@ class CraneProblem(ProblemBase):
         return self.q + self.u + self.lam + self.gamma
 
     # -- checks ------------------------------------------------------------------
+    def _new_conditions(self, derived):
+        """The derived conditions that no declared one already states (the
+        same expression up to a positive constant factor)."""
+        for d in derived:
+            same = False
+            for c in self.declared_conditions:
+                ratio = sp.simplify(c.expr / d.expr)
+                if ratio.is_number and ratio.is_positive:
+                    same = True
+                    break
+            if not same:
+                yield d
+
+    def _check_guess(self) -> None:
+        """The initial guess selects the solution branch: conditions on the
+        coordinates alone must hold there."""
+        pt = {s: self.initial_guess.get(s, 1.0) for s in self.q}
+        pt.update(self.params)
+        for c in self.conditions:
+            expr = sp.sympify(c.expr)
+            if not expr.free_symbols or expr.free_symbols - set(pt) or not (expr.free_symbols & set(self.q)):
+                continue
+            v = float(expr.subs(pt))
+            if not v > 0:
+                given = ", ".join(f"{s.name} = {pt[s]:g}" for s in sorted(expr.free_symbols & set(self.q), key=lambda s: s.name))
+                raise ParameterError(
+                    f"the initial guess ({given}) of {self.name!r} gives {c.quantity} = {v:.4g} <= 0, but it must be "
+                    f"positive; {c.remedy}"
+                )
+
+    def _check_reference(self) -> None:
+        super()._check_reference()
+        self._check_guess()
+
     def _check_structure(self) -> None:
         k = len(self.p)
         known = set(self.q) | set(self.velocities) | set(self.params) | set(self.u) | set(self.lam)

@@ -12,12 +12,13 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .analysis import check_feasibility
-from .errors import ConvergenceError, InconsistentInitialValuesError, ModelError, Status
+from .errors import ConvergenceError, InconsistentInitialValuesError, ModelError, ParameterError, ServoDAEError, Status
 from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
 from .problems import ServoProblem
@@ -25,7 +26,17 @@ from .reductions import REDUCTIONS
 from .reference import InternalDynamicsReference, exact_reference
 from .solution import Solution
 
-__all__ = ["MethodSpec", "METHOD_SPECS", "solve", "integrate", "flat_solution", "time_grid"]
+__all__ = [
+    "MethodSpec",
+    "METHOD_SPECS",
+    "RoundoffFloor",
+    "RoundoffWarning",
+    "solve",
+    "integrate",
+    "flat_solution",
+    "roundoff_floor",
+    "time_grid",
+]
 
 
 @dataclass(frozen=True)
@@ -178,7 +189,171 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
     return Solution(t, f.named(Y, gam), problem, f, integ, stats, exact=ref)
 
 
-def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None) -> Solution:
+# --- the round-off floor ----------------------------------------------------------
+
+#: Grids with fewer steps are not checked for the round-off floor: their
+#: truncation error dominates it by far on any reasonably scaled problem.
+FLOOR_MIN_STEPS = 1000
+#: Steps of the coarse solve that measures the truncation constant.
+FLOOR_COARSE_STEPS = 400
+#: Grid points at which the requested solve is compared with the exact inverse.
+FLOOR_SAMPLES = 2001
+#: The requested step is "below the floor" when a coarser one would at least
+#: divide the error by this factor.
+FLOOR_GAIN = 2.0
+
+
+class RoundoffWarning(RuntimeWarning):
+    """The requested step size is below the round-off floor: a coarser step
+    gives more accurate controls."""
+
+
+@dataclass(frozen=True)
+class RoundoffFloor:
+    """The error model ``E(dt) = C_trunc dt^p + C_round eps / dt^k`` of one
+    quantity, fitted to a solve, and the step ``best_dt`` that minimizes it.
+
+    Attributes
+    ----------
+    quantity : str
+        The control (or multiplier) the figures are for.
+    dt : float
+        The step of the solve.
+    error : float
+        Its max error against the exact inverse, measured at ``samples``
+        grid points.
+    order, k : int
+        ``p``, the integrator's order in the index-3 variables, and ``k =
+        index - 1``, the power of ``1/dt`` by which the formulation amplifies
+        round-off.
+    c_trunc, c_round : float
+        The fitted constants.
+    best_dt, best_error : float
+        ``argmin E`` and ``E(best_dt)``.
+    """
+
+    quantity: str
+    dt: float
+    error: float
+    order: int
+    k: int
+    c_trunc: float
+    c_round: float
+    best_dt: float
+    best_error: float
+    samples: int = 0
+
+    @property
+    def below(self) -> bool:
+        """Whether ``dt`` is below the floor: a coarser step would divide the
+        error by at least :data:`FLOOR_GAIN`."""
+        return self.dt < self.best_dt and self.error > FLOOR_GAIN * self.best_error
+
+    def model(self, dt: float) -> float:
+        """The fitted ``E(dt)``."""
+        return self.c_trunc * dt**self.order + self.c_round * float(np.finfo(float).eps) / dt**self.k
+
+    def suggested_dt(self, span: float) -> float:
+        """A round step near :attr:`best_dt` (1, 2, 2.5 or 5 times a power of
+        ten) that divides ``span``, else ``span / n`` for the nearest ``n``."""
+        j = math.floor(math.log10(self.best_dt))
+        cands = [m * 10.0**e for e in (j - 1, j, j + 1) for m in (1.0, 2.0, 2.5, 5.0)]
+        fits = [c for c in cands if abs(round(span / c) * c - span) <= 1e-9 * span]
+        if fits:
+            return float(f"{min(fits, key=self.model):.12g}")
+        return span / max(1, round(span / self.best_dt))
+
+    def message(self, problem, method: str, span: float) -> str:
+        h = self.suggested_dt(span)
+        return (
+            f"dt = {self.dt:g} s is below the round-off floor of {method} on {problem.name!r}: {self.quantity} has the error "
+            f"{self.error:.3g} at this step (at {self.samples} grid points), against about {self.model(h):.2g} at dt = {h:.12g} s "
+            f"(round-off in the index-{self.k + 1} variables grows like eps/dt^{self.k}, the truncation error like "
+            f"dt^{self.order}); use dt = {h:.12g} s"
+        )
+
+
+def roundoff_floor(sol: Solution, coarse_steps: int = FLOOR_COARSE_STEPS, samples: int = FLOOR_SAMPLES) -> RoundoffFloor | None:
+    r"""Fit the error model of a time-stepping solve and find its best step.
+
+    The error of a quantity of differentiation index 3 (controls,
+    multipliers) computed with step ``dt`` by a method of order ``p`` is
+
+    .. math:: E(dt) \approx C_\mathrm{trunc} \, dt^p + C_\mathrm{round} \, \varepsilon / dt^{k},
+
+    ``k = index - 1``: the discrete equations recover them from the
+    positions by ``k`` divided differences, which amplify the rounding
+    errors ``eps |q|`` of the positions by ``dt^-k`` (Hairer, Lubich, Roche,
+    *The Numerical Solution of Differential-Algebraic Systems by Runge-Kutta
+    Methods*, Lecture Notes in Math. 1409, 1989, Sect. 7; Hairer & Wanner,
+    *Solving ODEs II*, Sect. VII.3).  ``C_trunc`` is measured by a cheap solve
+    on ``coarse_steps`` steps, where round-off is negligible, and the error
+    of ``sol`` against the exact inverse gives ``C_round``; ``E`` is smallest
+    at
+
+    .. math:: dt^* = \left(\frac{k C_\mathrm{round} \varepsilon}{p C_\mathrm{trunc}}\right)^{1/(p + k)}.
+
+    Parameters
+    ----------
+    sol : Solution
+        Of a time-stepping method, with a flat (pointwise exact) reference.
+    coarse_steps : int, optional
+        Steps of the calibration solve.
+    samples : int, optional
+        Grid points of ``sol`` compared with the exact inverse.
+
+    Returns
+    -------
+    RoundoffFloor or None
+        For the control whose error is furthest above its floor; ``None``
+        when the check does not apply (algebraic method, index-1
+        formulation, internal dynamics, a grid not finer than the
+        calibration) or the calibration solve fails.
+    """
+    integ, f, problem, t = sol.method, sol.formulation, sol.problem, sol.t
+    if integ is None or integ.kind == "algebraic" or f is None or t.size - 1 <= 2 * coarse_steps:
+        return None
+    k = int(getattr(f, "index", 1)) - 1
+    p = int(integ.orders.get("index3", 0))
+    if k < 1 or p < 1:
+        return None
+    exact = exact_reference(problem)
+    if isinstance(exact, InternalDynamicsReference):
+        return None  # its reference is itself integrated: no pointwise exact values
+    names = [s.name for s in problem.u]
+    try:
+        tc = np.linspace(t[0], t[-1], coarse_steps + 1)
+        coarse = _integrate_on(problem, integ, f, tc)
+        ref_c = exact(tc)
+        idx = np.unique(np.linspace(0, t.size - 1, min(samples, t.size)).round().astype(int))
+        ref = exact(t[idx])
+    except ServoDAEError:
+        return None
+    eps = float(np.finfo(float).eps)
+    dt = float(t[1] - t[0])
+    dt_c = float(tc[1] - tc[0])
+    worst = None
+    for n in names:
+        e_c = float(np.max(np.abs(coarse[n] - ref_c[n])))
+        e = float(np.max(np.abs(sol[n][idx] - ref[n])))
+        if not (np.isfinite(e) and np.isfinite(e_c)) or e_c == 0.0:
+            continue
+        c_trunc = e_c / dt_c**p
+        trunc = c_trunc * dt**p
+        # round-off shows only where the error exceeds the truncation model
+        c_round = max(e - trunc, 0.0) * dt**k / eps if e > FLOOR_GAIN * trunc else 0.0
+        if c_round > 0:
+            best = (k * c_round * eps / (p * c_trunc)) ** (1.0 / (p + k))
+            best_error = c_trunc * best**p + c_round * eps / best**k
+        else:
+            best, best_error = dt, e
+        floor = RoundoffFloor(n, dt, e, p, k, c_trunc, c_round, best, best_error, int(idx.size))
+        if worst is None or floor.error / floor.best_error > worst.error / worst.best_error:
+            worst = floor
+    return worst
+
+
+def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None, strict: bool = False) -> Solution:
     """Solve the servo-constraint problem with a named method.
 
     Parameters
@@ -193,6 +368,11 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
         Default: end of the reference.
     initial : dict, optional
         Initial values ``name -> value``, checked for consistency.
+    strict : bool, optional
+        Refuse (:class:`~servodae.ParameterError`) instead of warning
+        (:class:`RoundoffWarning`) when ``dt`` is below the round-off floor
+        (:func:`roundoff_floor`; grids of at least :data:`FLOOR_MIN_STEPS`
+        steps are checked).
 
     Returns
     -------
@@ -211,13 +391,21 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
     t = time_grid(problem.reference, dt, t_end)  # dt and t_end first: the cheapest message
     _check_reference_once(problem)
     try:
-        return _integrate_on(problem, spec.integrator, spec.form, t, initial)
+        sol = _integrate_on(problem, spec.integrator, spec.form, t, initial)
     except ConvergenceError as failure:
         # a Newton failure is often an infeasible path in disguise (rope
         # length through zero, Assumption 1 failing): say so if it is one
         if not isinstance(problem, ServoProblem):
             check_feasibility(problem)
         raise failure
+    if t.size - 1 >= FLOOR_MIN_STEPS:
+        floor = roundoff_floor(sol)
+        if floor is not None and floor.below:
+            msg = floor.message(problem, method, float(t[-1] - t[0]))
+            if strict:
+                raise ParameterError(msg)
+            warnings.warn(msg, RoundoffWarning, stacklevel=2)
+    return sol
 
 
 def flat_solution(problem, t) -> Solution:

@@ -51,7 +51,7 @@ def test_expanded_and_scaled_rope_constraints_are_recognized():
 
 
 def test_mirror_guess_is_refused_naming_the_rope_length():
-    with pytest.raises(servodae.ParameterError, match=r"initial guess \(l = -4\).*rope length l = -4 <= 0.*initial_guess with l > 0"):
+    with pytest.raises(servodae.ParameterError, match=r"initial guess \(l = -4\).*rope length l = -4 < 0.*initial_guess with l > 0"):
         readme_crane(l0=-4.0)
     # the same guess given later, with another reference
     crane = readme_crane()

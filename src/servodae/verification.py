@@ -114,7 +114,17 @@ from .errors import ConvergenceError, ModelError, ParameterError
 from .problems import CraneProblem, ServoProblem
 from .symbolic import derivative, diff_t
 
-__all__ = ["Verification", "verify", "forward_model", "INTERPOLATIONS", "COORDINATES", "BAUMGARTE_DECAY", "EXACT_MAX_INTERVALS"]
+__all__ = [
+    "Verification",
+    "verify",
+    "forward_model",
+    "ControlErrors",
+    "control_errors",
+    "INTERPOLATIONS",
+    "COORDINATES",
+    "BAUMGARTE_DECAY",
+    "EXACT_MAX_INTERVALS",
+]
 
 #: Control interpolations that :func:`verify` accepts as ``interpolation``.
 INTERPOLATIONS = ("exact", "linear", "hold", "cubic", "quintic")
@@ -571,6 +581,126 @@ def _interpolation(solution, interpolation: str | None, exact: bool) -> str:
     if order is None:  # exact samples: evaluated from the flat reference, or interpolated to high order
         return "exact" if exact else "quintic"
     return "linear" if order <= 1 else "cubic" if order <= 3 else "quintic"
+
+
+# --- errors of the controls between the grid points -----------------------------------
+
+#: Points per grid interval at which :func:`control_errors` evaluates the
+#: interpolated controls (besides the grid points), at least; more on a
+#: coarse grid, so that at least :data:`BETWEEN_MIN_TIMES` are evaluated.
+BETWEEN_POINTS = 4
+#: Fewest times :func:`control_errors` evaluates between the grid points.
+BETWEEN_MIN_TIMES = 2000
+#: Most grid intervals :func:`control_errors` samples (evenly spread).
+BETWEEN_MAX_INTERVALS = 4000
+
+
+@dataclass(frozen=True)
+class ControlErrors:
+    """Max errors of the controls against the exact inverse, at the grid
+    points and between them.
+
+    Attributes
+    ----------
+    at_grid : dict of str -> float
+        ``max_n |u_n - u(t_n)|`` over the solution's ``grid_points`` times.
+    between : dict of str -> float
+        ``max |u_h(t) - u(t)|`` over ``times`` points inside the grid
+        intervals, ``u_h`` the controls interpolated as the method implies
+        (``interpolation``, see :data:`INTERPOLATIONS`): what a forward
+        simulation, or a drive fed with these controls, receives.
+    interpolation : str
+        The interpolation used: ``implied``, or a spline of the highest
+        degree the grid allows (``"quadratic"`` for a cubic on 3 points).
+    implied : str
+        The interpolation the method implies.
+    grid_points, times, intervals : int
+        Points of the solution, points evaluated between them, intervals sampled.
+    """
+
+    at_grid: dict
+    between: dict
+    interpolation: str
+    grid_points: int
+    times: int
+    intervals: int
+    implied: str = ""
+
+    def worst_ratio(self) -> tuple[str, float]:
+        """The control whose error between the grid points exceeds its error
+        at them the most, with the ratio."""
+        ratios = {n: self.between[n] / max(self.at_grid[n], 1e-300) for n in self.between}
+        name = max(ratios, key=ratios.get)
+        return name, ratios[name]
+
+
+_DEGREE_NAMES = {1: "linear", 2: "quadratic", 3: "cubic", 4: "quartic", 5: "quintic"}
+
+
+def control_errors(solution, interpolation: str | None = None, per_interval: int | None = None) -> ControlErrors:
+    """Errors of the controls of ``solution`` at and between its grid points.
+
+    The error at the grid points alone can look far better than the
+    controls are: with 3 grid points backward Euler's ``F_t`` is within
+    4.2 N of the exact inverse at ``t = 0, 1.5, 3`` s, while the controls a
+    drive would receive between them (linear, the continuous extension of
+    backward Euler as one-stage Radau IIA collocation) are off by hundreds of
+    newtons.  Here the interpolated controls are compared with the exact
+    inverse at ``per_interval`` points inside each of up to
+    :data:`BETWEEN_MAX_INTERVALS` grid intervals.
+
+    Parameters
+    ----------
+    solution : Solution
+        Of a time-stepping method (with an exact reference).
+    interpolation : str, optional
+        As for :func:`verify`; default: the one the method implies.
+    per_interval : int, optional
+        Points per interval, equally spaced inside it; default
+        :data:`BETWEEN_POINTS`, or more so that :data:`BETWEEN_MIN_TIMES`
+        are evaluated.
+
+    Returns
+    -------
+    ControlErrors
+
+    References
+    ----------
+    E. Hairer, G. Wanner, *Solving Ordinary Differential Equations II*,
+    Sect. IV.5 (the continuous extension of a collocation method).
+    """
+    from scipy.interpolate import make_interp_spline
+
+    from .reference import exact_reference
+
+    problem = solution.problem
+    t = np.asarray(solution.t, dtype=float)
+    if t.size < 2:
+        raise ParameterError(f"the solution has {t.size} time point(s); errors between grid points need at least 2")
+    kind = _interpolation(solution, interpolation, exact=False)
+    U = _controls(solution, problem, t)
+    names = [s.name for s in problem.u]
+    ref_grid = solution.reference()
+    at_grid = {n: float(np.max(np.abs(U[:, i] - ref_grid[n]))) for i, n in enumerate(names)}
+    J = np.unique(np.linspace(0, t.size - 2, min(t.size - 1, BETWEEN_MAX_INTERVALS)).round().astype(int))
+    if per_interval is None:
+        per_interval = max(BETWEEN_POINTS, -(-BETWEEN_MIN_TIMES // J.size))
+    theta = np.arange(1, per_interval + 1) / (per_interval + 1)
+    h = np.diff(t)
+    times = (t[J, None] + theta[None, :] * h[J, None]).ravel()
+    if kind == "linear":
+        Uh = np.column_stack([np.interp(times, t, U[:, i]) for i in range(len(names))])
+        label = "linear"
+    elif kind == "hold":
+        Uh = U[np.searchsorted(t, times, side="left")]
+        label = "hold"
+    else:
+        k = min(_SPLINE_DEGREE.get(kind, 5), t.size - 1)
+        label = _DEGREE_NAMES[k]
+        Uh = make_interp_spline(t, U, k=k)(times)
+    ref = (getattr(solution, "_exact", None) or exact_reference(problem))(times)
+    between = {n: float(np.max(np.abs(Uh[:, i] - ref[n]))) for i, n in enumerate(names)}
+    return ControlErrors(at_grid, between, label, int(t.size), int(times.size), int(J.size), kind)
 
 
 # --- the result ---------------------------------------------------------------------

@@ -434,7 +434,6 @@ def cmd_reproduce(args) -> int:
 def cmd_solve(args) -> int:
     import servodae
     from ..io import atomic_path
-    from ..report.presentation import units
     from ..solving import METHOD_SPECS
 
     if args.method not in METHOD_SPECS:
@@ -460,14 +459,14 @@ def cmd_solve(args) -> int:
         lines.append(f"Newton: {st.newton_iterations} iterations in {st.steps} steps ({st.newton_iterations / st.steps:.2f} per step)")
     if spec.integrator != "block":
         try:
-            err = sol.errors([s.name for s in crane.u + (crane.p if hasattr(crane, "p") else crane.mu)])
-            table = units(crane)
-            lines.append("max |NUM - REF| against the flat reference: " + ", ".join(_fmt_err(crane, k, v, table) for k, v in err.items()))
+            lines += _error_lines(crane, sol, args)
         except servodae.ModelError as e:
             lines.append(f"no flat reference to compare with: {_one_line(e)}")
     deviation = None
     if args.verify:
-        deviation = float(verify(sol).max_deviation)
+        check = verify(sol)
+        deviation = float(check.max_deviation)
+        _warn_deviation(crane, check, args)
     with contextlib.ExitStack() as stack:
         if args.out and not to_stdout:
             tmp = stack.enter_context(atomic_path(args.out))
@@ -501,8 +500,72 @@ def cmd_solve(args) -> int:
         lines.append("(use --out FILE.csv to save every quantity, --out - to print the CSV)")
     print("\n".join(lines), file=info)
     if deviation is not None:
+        print(f"forward simulation driven by the controls ({check.interpolation} interpolation):", file=info)
         print(f"max load deviation: {deviation:.3g} m", file=info)
     return 0
+
+
+#: Warn when the controls between the grid points are off by this factor more
+#: than at the grid points.
+BETWEEN_WARN = 3.0
+#: Warn when the forward simulation leaves the path by this fraction of its extent.
+DEVIATION_WARN = 0.05
+
+
+def _error_lines(crane, sol, args) -> list[str]:
+    """The errors against the exact inverse: at the grid points, and of the
+    controls between them (interpolated as the method implies), with a
+    warning when the grid points make the controls look better than they are."""
+    import warnings
+
+    from ..report.presentation import units
+    from ..verification import control_errors
+
+    table = units(crane)
+    coords = crane.p if hasattr(crane, "p") else crane.mu
+    err = sol.errors([s.name for s in crane.u + coords])
+    n = sol.t.size
+    lines = [
+        "max |NUM - REF| against the flat reference: "
+        + ", ".join(_fmt_err(crane, k, v, table) for k, v in err.items())
+        + f" (at the {n} grid points)"
+    ]
+    ce = control_errors(sol)
+    how = "as the method implies" if ce.interpolation == ce.implied else f"too few points for the {ce.implied} the method implies"
+    lines.append(
+        f"max |NUM - REF| of the controls between the grid points ({ce.interpolation} interpolation, {how}; "
+        f"at {ce.times} times): " + ", ".join(_fmt_err(crane, k, v, table) for k, v in ce.between.items())
+    )
+    name, ratio = ce.worst_ratio()
+    if ratio > BETWEEN_WARN:
+        warnings.warn(
+            f"between the grid points {_fmt_err(crane, name, ce.between[name], table).replace(name + ' ', name + ' is off by ', 1)}, "
+            f"{ratio:.3g} times its error at the {n} grid points: dt = {args.dt:g} s does not resolve the controls; use a smaller --dt",
+            stacklevel=2,
+        )
+    return lines
+
+
+def _warn_deviation(crane, check, args) -> None:
+    """Warn when the forward simulation leaves the path by a sizable part of its extent."""
+    import warnings
+
+    import numpy as np
+
+    ref = crane.reference
+    tt = np.linspace(ref.t0, ref.tf, 2001)
+    path = ref.jets(tt, 0)[:, : crane.a]
+    extent = float(np.max(np.linalg.norm(path - path[0], axis=1)))
+    if extent > 0 and check.max_deviation > DEVIATION_WARN * extent:
+        from ..problems import CraneProblem
+
+        unit_ = " m" if isinstance(crane, CraneProblem) else ""
+        warnings.warn(
+            f"the forward simulation with these controls leaves the path by {check.max_deviation:.3g}{unit_}, "
+            f"{100 * check.max_deviation / extent:.0f}% of the path's extent {extent:.3g}{unit_}: the controls at dt = {args.dt:g} s "
+            "do not drive the load along its path; use a smaller --dt",
+            stacklevel=2,
+        )
 
 
 def _fine_grid(t):

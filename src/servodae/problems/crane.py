@@ -430,10 +430,10 @@ class CraneProblem(ProblemBase):
             if not expr.free_symbols or expr.free_symbols - set(pt) or not (expr.free_symbols & set(self.q)):
                 continue
             v = float(expr.subs(pt))
-            if not v > 0:
+            if v < 0 or not np.isfinite(v):  # zero: a singular start, which the flat solve explains
                 given = ", ".join(f"{s.name} = {pt[s]:g}" for s in sorted(expr.free_symbols & set(self.q), key=lambda s: s.name))
                 raise ParameterError(
-                    f"the initial guess ({given}) of {self.name!r} gives {c.quantity} = {v:.4g} <= 0, but it must be "
+                    f"the initial guess ({given}) of {self.name!r} gives {c.quantity} = {v:.4g} < 0, but it must be "
                     f"positive; {c.remedy}"
                 )
 

@@ -93,3 +93,13 @@ def test_algebraic_and_coarse_solves_are_not_checked(planar):
     coarse = servodae.solve(planar, "be-redundant", dt=0.01)
     assert roundoff_floor(coarse) is None  # 300 steps: not finer than the calibration
     assert np.isfinite(coarse["F_t"]).all()
+
+
+def test_command_line_strict_refuses_in_one_line(capsys):
+    from servodae.cli.main import main
+
+    assert main(["solve", "planar", "--method", "radau", "--dt", "1e-5", "--t-end", "0.5", "--strict"]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("servodae solve: error: dt = 1e-05 s is below the round-off floor of radau")
+    assert out == ""

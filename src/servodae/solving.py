@@ -269,7 +269,7 @@ class RoundoffFloor:
             f"dt = {self.dt:g} s is below the round-off floor of {method} on {problem.name!r}: {self.quantity} has the error "
             f"{self.error:.3g} at this step (at {self.samples} grid points), against about {self.model(h):.2g} at dt = {h:.12g} s "
             f"(round-off in the index-{self.k + 1} variables grows like eps/dt^{self.k}, the truncation error like "
-            f"dt^{self.order}); use dt = {h:.12g} s"
+            f"{'dt' if self.order == 1 else f'dt^{self.order}'}); use dt = {h:.12g} s"
         )
 
 

@@ -445,7 +445,7 @@ def cmd_solve(args) -> int:
     crane = _model_from_args(args)
     _check_budget(crane, args.dt, args.t_end)
     _check_feasibility(crane)
-    sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end)
+    sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end, strict=args.strict)
     to_stdout = args.out == "-"
     info = sys.stderr if to_stdout else sys.stdout
     spec = METHOD_SPECS[args.method]
@@ -742,7 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="compute controls and motion for a model, write CSV / plot",
         description=_para(
             "Solve the inverse dynamics of MODEL along its prescribed load path with one method, print a summary "
-            "(work, error against the exact flat solution) and optionally write every quantity to CSV (column t, then "
+            "(work, error against the exact flat solution at the grid points and, for the controls, between them) and optionally write every quantity to CSV (column t, then "
             "one column per variable named as in the model: coordinates, controls, multipliers, velocities) and a "
             "plot of controls and crane coordinates, NUM against REF."
         ),
@@ -756,6 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE.csv", help="write all quantities as CSV ('-' prints them to stdout)")
     p.add_argument("--plot", metavar="FILE.png", help="plot controls and crane coordinates, NUM (markers) against REF (line); .png, .svg or .pdf")
     p.add_argument("--verify", action="store_true", help="drive a forward simulation with the computed controls and print the max deviation of the load from its path")
+    p.add_argument("--strict", action="store_true", help="refuse a DT below the round-off floor, where a coarser step gives better controls (default: warn, naming the better DT)")
     _add_maneuver(p)
     p.set_defaults(func=cmd_solve)
 

@@ -85,3 +85,12 @@ def test_a_constraint_that_is_not_a_distance_warns_that_no_conditions_are_declar
         warnings.simplefilter("error", NoConditionsWarning)
         declared = readme_crane(constraint=not_a_distance, conditions=[servodae.Condition(l, "rope length l", "keep l > 0")])
     assert len(declared.conditions) == 1
+
+
+def test_a_rope_written_with_a_square_root_gives_its_cable_force():
+    import sympy as sp
+
+    crane = readme_crane(constraint=3 * (sp.sqrt((x - s) ** 2 + z**2) - l))  # l = sqrt(D) >= 0 by itself
+    assert [(c.expr, c.quantity) for c in crane.conditions] == [(3 * lam, "cable force 3*lambda")]
+    not_a_root = readme_crane(constraint=sp.sqrt((x - s) ** 2 - z**2) - l, conditions=[servodae.Condition(l, "l", "")])
+    assert [c.expr for c in not_a_root.conditions] == [l]  # sqrt of an indefinite form: nothing derived

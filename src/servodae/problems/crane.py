@@ -77,6 +77,9 @@ def rope_conditions(problem: CraneProblem) -> list[Condition]:
     * ``rho > 0`` (rope length), if ``rho`` is a coordinate;
     * ``2 c lambda_i rho > 0`` (the cable force, in newtons: a rope can only pull).
 
+    A constraint ``c (sqrt(D) - rho)`` fixes ``rho = sqrt(D) >= 0`` by
+    itself; its cable force is ``c lambda_i > 0``.
+
     Parameters
     ----------
     problem : CraneProblem
@@ -93,24 +96,33 @@ def rope_conditions(problem: CraneProblem) -> list[Condition]:
     """
     out: list[Condition] = []
     coords = set(problem.p)
+    params = set(problem.params)
     for i, (gi, lam) in enumerate(zip(problem.g, problem.lam)):
         e = sp.expand(gi)
         for rho in [*problem.p, *sorted(problem.params, key=lambda s: s.name)]:
             poly = e.as_poly(rho) if e.has(rho) else None
-            if poly is None or poly.degree() != 2:
+            if poly is None or poly.degree() not in (1, 2):
                 continue
-            c2, c1 = poly.coeff_monomial(rho**2), poly.coeff_monomial(rho)
-            if c1 != 0 or c2.free_symbols - set(problem.params):
+            lead = poly.coeff_monomial(rho ** poly.degree())
+            if lead.free_symbols - params or (poly.degree() == 2 and poly.coeff_monomial(rho) != 0):
                 continue
-            c = -c2
+            c = -lead
             cval = float(c.subs(problem.params))
             if not np.isfinite(cval) or cval == 0:
                 continue
-            D = tidy((e + c * rho**2) / c)
+            if poly.degree() == 2:  # c (D - rho^2)
+                D = tidy((e + c * rho**2) / c)
+                force = 2 * c * lam * rho
+            else:  # c (sqrt(D) - rho): rho = sqrt(D) >= 0 holds by itself
+                R = sp.simplify((e + c * rho) / c)
+                if not (R.is_Pow and R.exp == sp.Rational(1, 2)):
+                    continue
+                D = tidy(R.base)
+                force = c * lam
             if D.has(rho) or not _sum_of_squares(D, problem.x, problem.params):
                 continue
             con = f"g_{i + 1} = {gi}" if problem.m > 1 else f"{gi}"
-            if rho in coords:
+            if rho in coords and poly.degree() == 2:
                 out.append(
                     Condition(
                         rho,
@@ -119,7 +131,6 @@ def rope_conditions(problem: CraneProblem) -> list[Condition]:
                         f"mirror image of the rope: give an initial_guess with {rho.name} > 0",
                     )
                 )
-            force = 2 * c * lam * rho
             out.append(
                 Condition(
                     force,

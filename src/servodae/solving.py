@@ -317,24 +317,24 @@ def roundoff_floor(sol: Solution, coarse_steps: int = FLOOR_COARSE_STEPS, sample
     p = int(integ.orders.get("index3", 0))
     if k < 1 or p < 1:
         return None
-    exact = exact_reference(problem)
+    exact = getattr(sol, "_exact", None) or exact_reference(problem)
     if isinstance(exact, InternalDynamicsReference):
         return None  # its reference is itself integrated: no pointwise exact values
     names = [s.name for s in problem.u]
+    calibration = _calibration(sol, exact, coarse_steps)
+    if calibration is None:
+        return None
+    dt_c, coarse_errors = calibration
     try:
-        tc = np.linspace(t[0], t[-1], coarse_steps + 1)
-        coarse = _integrate_on(problem, integ, f, tc)
-        ref_c = exact(tc)
         idx = np.unique(np.linspace(0, t.size - 1, min(samples, t.size)).round().astype(int))
         ref = exact(t[idx])
     except ServoDAEError:
         return None
     eps = float(np.finfo(float).eps)
     dt = float(t[1] - t[0])
-    dt_c = float(tc[1] - tc[0])
     worst = None
     for n in names:
-        e_c = float(np.max(np.abs(coarse[n] - ref_c[n])))
+        e_c = coarse_errors[n]
         e = float(np.max(np.abs(sol[n][idx] - ref[n])))
         if not (np.isfinite(e) and np.isfinite(e_c)) or e_c == 0.0:
             continue
@@ -351,6 +351,59 @@ def roundoff_floor(sol: Solution, coarse_steps: int = FLOOR_COARSE_STEPS, sample
         if worst is None or floor.error / floor.best_error > worst.error / worst.best_error:
             worst = floor
     return worst
+
+
+def _calibration(sol: Solution, exact, coarse_steps: int):
+    """``(dt_c, errors)``: the step and the max control errors against the
+    exact inverse of the same method on ``coarse_steps`` steps over the same
+    interval; computed once per formulation, method and interval."""
+    integ, f, t = sol.method, sol.formulation, sol.t
+    key = (integ.name, tuple(sorted(integ.orders.items())), float(t[0]), float(t[-1]), coarse_steps)
+    cache = f.__dict__.setdefault("_floor_calibration", {})
+    if key not in cache:
+        try:
+            tc = np.linspace(t[0], t[-1], coarse_steps + 1)
+            coarse = _integrate_on(sol.problem, integ, f, tc)
+            ref_c = exact(tc)
+            cache[key] = float(tc[1] - tc[0]), {s.name: float(np.max(np.abs(coarse[s.name] - ref_c[s.name]))) for s in sol.problem.u}
+        except ServoDAEError:
+            cache[key] = None
+    return cache[key]
+
+
+#: The largest error of the round-off in the controls is at most about this
+#: multiple of its white-noise level (measured: about 130 on the planar crane
+#: for backward Euler, dt = 1e-6 ... 1e-5).
+_NOISE_TO_MAX = 1000.0
+
+
+def _roundoff_possible(sol: Solution, coarse_steps: int = FLOOR_COARSE_STEPS) -> bool:
+    """Cheap test, ``O(N)``: whether the round-off in the controls can reach
+    the truncation error at all.  The noise level ``sigma`` of a control is
+    estimated from its fourth differences (a smooth control contributes
+    ``dt^4 u^(4)`` to them, white round-off ``sqrt(70) sigma``), an upper
+    bound; round-off matters only if ``_NOISE_TO_MAX * sigma`` exceeds the
+    truncation error ``C_trunc dt^p`` of the calibration."""
+    integ, f, t = sol.method, sol.formulation, sol.t
+    if integ is None or integ.kind == "algebraic" or f is None or t.size - 1 <= 2 * coarse_steps or t.size < 6:
+        return False
+    p = int(integ.orders.get("index3", 0))
+    if int(getattr(f, "index", 1)) < 2 or p < 1:
+        return False
+    exact = getattr(sol, "_exact", None) or exact_reference(sol.problem)
+    if isinstance(exact, InternalDynamicsReference):
+        return False
+    calibration = _calibration(sol, exact, coarse_steps)
+    if calibration is None:
+        return False
+    dt_c, coarse_errors = calibration
+    dt = float(t[1] - t[0])
+    for s in sol.problem.u:
+        d4 = np.diff(np.asarray(sol[s.name], dtype=float), 4)
+        sigma = float(np.sqrt(np.median(d4**2) / 70.0))
+        if _NOISE_TO_MAX * sigma > coarse_errors[s.name] * (dt / dt_c) ** p / FLOOR_GAIN:
+            return True
+    return False
 
 
 def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None, strict: bool = False) -> Solution:
@@ -398,7 +451,7 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
         if not isinstance(problem, ServoProblem):
             check_feasibility(problem)
         raise failure
-    if t.size - 1 >= FLOOR_MIN_STEPS:
+    if t.size - 1 >= FLOOR_MIN_STEPS and _roundoff_possible(sol):
         floor = roundoff_floor(sol)
         if floor is not None and floor.below:
             msg = floor.message(problem, method, float(t[-1] - t[0]))

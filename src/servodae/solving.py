@@ -283,7 +283,8 @@ def roundoff_floor(sol: Solution, coarse_steps: int = FLOOR_COARSE_STEPS, sample
 
     ``k = index - 1``: the discrete equations recover them from the
     positions by ``k`` divided differences, which amplify the rounding
-    errors ``eps |q|`` of the positions by ``dt^-k`` (Hairer, Lubich, Roche,
+    errors ``eps |q|`` of the positions -- and those of the reference
+    ``gamma(t)`` itself, which fix the positions -- by ``dt^-k`` (Hairer, Lubich, Roche,
     *The Numerical Solution of Differential-Algebraic Systems by Runge-Kutta
     Methods*, Lecture Notes in Math. 1409, 1989, Sect. 7; Hairer & Wanner,
     *Solving ODEs II*, Sect. VII.3).  ``C_trunc`` is measured by a cheap solve

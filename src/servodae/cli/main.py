@@ -185,8 +185,10 @@ def load_model(spec: str, start=None, end=None, duration=None):
         for opt, val, key in (("--from", start, "start"), ("--to", end, "end")):
             if val is not None:
                 if len(val) != dim:
-                    coords = ", ".join(_output_names(cat[spec]()))  # the model's own prescribed outputs
-                    raise UserError(f"{opt} needs {dim} values ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
+                    model = cat[spec]()
+                    coords = ", ".join(_output_names(model))  # the model's own prescribed outputs
+                    what = "load coordinates" if hasattr(model, "x") else "output values"
+                    raise UserError(f"{opt} needs {dim} {what} ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
                 kw[key] = tuple(val)
         if duration is not None:
             kw["tf"] = float(d.get("t0", 0.0)) + duration

@@ -159,3 +159,17 @@ def test_captions_come_from_the_study(name):
     cap = crane.presentation.study.snapshot_caption(fine, 7)
     assert "7 instants" in cap and cap.endswith(".")
     assert Study("t", "s", (1.0,), (1,), None, (1.0,), 11).snapshot_caption(fine, 5) == "The load at 5 instants of the maneuver."
+
+
+def test_default_method_follows_the_problem_kind(capsys):
+    """``solve`` without a method: backward Euler on the index-3 form the
+    problem has -- (25) for a crane, (21) for a servo problem."""
+    from servodae.cli import main
+
+    chain = models.get("chain2")
+    assert servodae.default_method(chain) == "be-minimal" and servodae.default_method(models.planar()) == "be-redundant"
+    sol = servodae.solve(chain, dt=0.05)
+    ref = servodae.solve(chain, "be-minimal", dt=0.05)
+    assert np.array_equal(sol["F"], ref["F"]) and "(21a)" in sol.formulation.dae.name
+    assert main(["solve", "chain2", "--dt", "0.05"]) == 0
+    assert "method be-minimal:" in capsys.readouterr().out

@@ -76,7 +76,7 @@ from .reference import FlatReference
 
 # solving and results
 from .solution import Solution
-from .solving import METHOD_SPECS, MethodSpec, flat_solution, integrate, solve
+from .solving import METHOD_SPECS, MethodSpec, default_method, flat_solution, integrate, solve
 
 # analysis, verification, studies
 from .analysis import Assumption1Report, Realization, analyze, check_assumption1, check_feasibility, differentiation_index, realization
@@ -144,6 +144,7 @@ __all__ = [
     "METHOD_SPECS",
     "MethodSpec",
     "solve",
+    "default_method",
     "integrate",
     "flat_solution",
     "Solution",

@@ -35,6 +35,7 @@ __all__ = [
     "integrate",
     "flat_solution",
     "roundoff_floor",
+    "default_method",
     "time_grid",
 ]
 
@@ -407,15 +408,24 @@ def _roundoff_possible(sol: Solution, coarse_steps: int = FLOOR_COARSE_STEPS) ->
     return False
 
 
-def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float | None = None, initial=None, strict: bool = False) -> Solution:
+def default_method(problem) -> str:
+    """Backward Euler on the index-3 form the problem has: ``be-redundant``
+    (25) for a crane in redundant coordinates, ``be-minimal`` (21) for a
+    servo problem in minimal coordinates."""
+    return "be-minimal" if isinstance(problem, ServoProblem) else "be-redundant"
+
+
+def solve(problem, method: str | None = None, dt: float = 0.1, t_end: float | None = None, initial=None, strict: bool = False) -> Solution:
     """Solve the servo-constraint problem with a named method.
 
     Parameters
     ----------
-    problem : CraneProblem
-    method : str
+    problem : CraneProblem or ServoProblem
+    method : str, optional
         A key of :data:`METHOD_SPECS` (``flat``, ``be-redundant``,
-        ``be-minimal``, ``bdf2``...``bdf5``, ``radau``, ...).
+        ``be-minimal``, ``bdf2``...``bdf5``, ``radau``, ...); default
+        :func:`default_method`: ``be-redundant`` for a crane, ``be-minimal``
+        for a servo problem.
     dt : float
         Step size (for ``flat`` the spacing of the output grid).
     t_end : float, optional
@@ -439,6 +449,8 @@ def solve(problem, method: str = "be-redundant", dt: float = 0.1, t_end: float |
     >>> round(sol.errors()["F_t"], 1)
     70.0
     """
+    if method is None:
+        method = default_method(problem)
     if method not in METHOD_SPECS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
     spec = METHOD_SPECS[method]

@@ -444,13 +444,15 @@ def cmd_solve(args) -> int:
     from ..io import atomic_path
     from ..solving import METHOD_SPECS
 
-    if args.method not in METHOD_SPECS:
+    if args.method is not None and args.method not in METHOD_SPECS:
         raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
     _check_output(args.out, "--out")
     _check_output(args.plot, "--plot", (".png", ".svg", ".pdf"))
     _check_distinct(("--out", args.out), ("--plot", args.plot))
     from ..verification import verify
     crane = _model_from_args(args)
+    if args.method is None:
+        args.method = servodae.default_method(crane)
     _check_budget(crane, args.dt, args.t_end)
     _check_feasibility(crane)
     sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end, strict=args.strict)
@@ -766,7 +768,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     p.add_argument("model", metavar="MODEL", help=MODEL_HELP)
-    p.add_argument("--method", default="be-redundant", metavar="M", help="solution method, see the list below (default: be-redundant)")
+    p.add_argument(
+        "--method", default=None, metavar="M", help="solution method, see the list below (default: be-redundant for a crane, be-minimal for a servo problem)"
+    )
     p.add_argument("--dt", type=_positive_float("--dt"), default=0.01, metavar="DT", help="step size in s; for flat the output spacing (default: 0.01)")
     p.add_argument("--t-end", type=_finite_float("--t-end"), default=None, metavar="T", help="end time in s, a multiple of DT after the start (default: end of the maneuver)")
     p.add_argument("--out", metavar="FILE.csv", help="write all quantities as CSV ('-' prints them to stdout)")

@@ -49,6 +49,7 @@ from .errors import (
 # symbolic building blocks and problems
 from .symbolic import DAE, Equation, derivative, diff_t, symbol
 from .problems import Condition, CraneProblem, ServoProblem, lagrange_equations
+from .problems.crane import NoConditionsWarning, rope_conditions
 from .problems.mechanics import from_mechanics
 from .trajectories import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
 
@@ -76,11 +77,11 @@ from .reference import FlatReference
 
 # solving and results
 from .solution import Solution
-from .solving import METHOD_SPECS, MethodSpec, default_method, flat_solution, integrate, solve
+from .solving import METHOD_SPECS, MethodSpec, RoundoffWarning, default_method, flat_solution, integrate, roundoff_floor, solve
 
 # analysis, verification, studies
 from .analysis import Assumption1Report, Realization, analyze, check_assumption1, check_feasibility, differentiation_index, realization
-from .verification import Verification, verify
+from .verification import Verification, control_errors, verify
 from .studies import compare_projection
 
 from . import models
@@ -145,6 +146,11 @@ __all__ = [
     "MethodSpec",
     "solve",
     "default_method",
+    "RoundoffWarning",
+    "roundoff_floor",
+    "control_errors",
+    "NoConditionsWarning",
+    "rope_conditions",
     "integrate",
     "flat_solution",
     "Solution",

@@ -1,0 +1,810 @@
+"""Design studies: one problem solved for many parameter sets and maneuvers.
+
+:func:`sweep` derives and compiles once and checks what depends on the model
+alone once; per case only runtime data changes -- the parameter vector
+``par`` and the reference jets ``gam`` that the compiled loops take as
+arrays.  The checks that depend on the case are vectorized (mass matrix at
+the initial guess, the reference-only factors of ``det H_bar`` of
+Assumption 1) or compiled (the model's conditions at every computed point,
+by the loops themselves).  Cases run in chunks on a thread pool (the loops
+run without the GIL) or as tasks on a Dask cluster, where each worker loads
+the compiled kernels from the disk cache once.  A case that fails is
+recorded with its status and reason; the others go on.
+
+The result is an :class:`xarray.Dataset` with dimensions ``(case, time)``
+(:func:`to_dataset`); :func:`plot_sweep` draws the envelope of every control
+and, for a two-parameter grid, the map of its peak.
+
+Varying the maneuver needs a straight-line rest-to-rest reference
+(:func:`servodae.rest_to_rest`, seed eq. (28)): ``gamma = g0 + (gf - g0)
+s(t)``, so a case's jets are an affine map of the jets of the scalar
+profile ``s``, computed once on the grid.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import importlib.util
+import itertools
+import math
+import os
+import pickle
+import sys
+import threading
+import types
+import warnings
+from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor, as_completed
+
+import numpy as np
+import sympy as sp
+
+from ..errors import (
+    AssumptionError,
+    InfeasibleTrajectoryError,
+    ModelError,
+    ParameterError,
+    ServoDAEError,
+    Status,
+)
+from ..formulations import formulation
+from ..integrators import BlockSolve, IntegrationFailure, RunStats, get_integrator
+from ..problems import CraneProblem, ServoProblem
+from ..reference import FlatReference, exact_reference
+from ..solving import METHOD_SPECS, _check_reference_once, time_grid
+from ..symbolic import matrix_function
+from ..symbolic.jets import base_of
+
+__all__ = ["sweep", "SweepResult", "STATUSES", "estimate"]
+
+#: Per-case status values (``status`` of the result): ``ok`` and the reasons a case fails.
+STATUSES = ("ok", "parameter", "infeasible", "assumption", "newton", "singular", "nonfinite", "error")
+
+#: Points of the continuation from the problem's start to a case's start (the flat form at t0).
+START_PATH = 9
+
+
+# -- cases --------------------------------------------------------------------------
+
+
+def _values(name: str, v) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    if a.ndim != 1 or a.size == 0:
+        raise ParameterError(f"sweep values of {name} must be a non-empty 1-d sequence, got shape {np.shape(v)}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise ParameterError(f"sweep value {name}[{bad[0]}] = {a[bad[0]]} is not finite; give finite values")
+    return a
+
+
+def _component_names(problem) -> list[str]:
+    """Names of the reference components: the load coordinates of a crane,
+    the servo outputs' names of a servo problem."""
+    if isinstance(problem, CraneProblem):
+        return [s.name for s in problem.x]
+    return [s.name for s in problem.gamma]
+
+
+def _axes(problem, params, maneuvers) -> list[tuple[str, str, object]]:
+    """The swept axes ``(kind, name, values)``: a parameter, a component of
+    the start or end point, or explicit paired start/end points."""
+    axes = []
+    known = [s.name for s in problem.param_symbols]
+    for k, v in (params or {}).items():
+        if k not in known:
+            raise ParameterError(f"unknown parameter {k!r} in the sweep; the model {problem.name!r} has {known}")
+        axes.append(("param", k, _values(k, v)))
+    comps = _component_names(problem)
+    man = dict(maneuvers or {})
+    unknown = set(man) - {"start", "end"}
+    if unknown:
+        raise ParameterError(f"maneuvers takes the keys 'start' and 'end', got {sorted(unknown)}")
+    pairs = {}
+    for end in ("start", "end"):
+        spec = man.get(end)
+        if spec is None:
+            continue
+        if isinstance(spec, Mapping):
+            for c, v in spec.items():
+                if c not in comps:
+                    raise ParameterError(f"maneuvers[{end!r}] names {c!r}; the reference components are {comps}")
+                axes.append((end, c, _values(f"{c}_{end}", v)))
+        else:
+            pts = np.asarray(spec, dtype=float)
+            if pts.ndim != 2 or pts.shape[1] != len(comps):
+                raise ParameterError(f"maneuvers[{end!r}] must have shape (K, {len(comps)}) ({', '.join(comps)}), got {pts.shape}")
+            if not np.all(np.isfinite(pts)):
+                raise ParameterError(f"maneuvers[{end!r}] contains NaN or inf; give finite points")
+            pairs[end] = pts
+    if pairs:
+        k = {v.shape[0] for v in pairs.values()}
+        if len(k) > 1:
+            raise ParameterError(f"maneuvers['start'] and ['end'] have different numbers of points {sorted(k)}")
+        axes.append(("points", "maneuver", pairs))
+    return axes
+
+
+def _axis_len(ax) -> int:
+    kind, _, v = ax
+    return next(iter(v.values())).shape[0] if kind == "points" else v.size
+
+
+def _cases(problem, axes, grid: bool):
+    """Parameter matrix (K, npar) and start/end points (K, a) of every case."""
+    ref = problem.reference
+    g0 = ref.evaluate(ref.t0, 0)[0, :, 0]
+    gf = ref.evaluate(ref.tf, 0)[0, :, 0]
+    names = [s.name for s in problem.param_symbols]
+    comps = _component_names(problem)
+    sizes = [_axis_len(a) for a in axes]
+    if grid:
+        K = int(np.prod(sizes)) if axes else 1
+        idx = np.array(list(itertools.product(*[range(n) for n in sizes]))) if axes else np.zeros((1, 0), dtype=int)
+    else:
+        if len(set(sizes)) > 1:
+            raise ParameterError(f"grid=False pairs the swept values case by case: they need equal lengths, got {sizes}")
+        K = sizes[0] if axes else 1
+        idx = np.repeat(np.arange(K)[:, None], len(axes), axis=1)
+    par = np.tile(problem.param_values(), (K, 1))
+    start = np.tile(g0, (K, 1))
+    end = np.tile(gf, (K, 1))
+    for j, (kind, name, v) in enumerate(axes):
+        if kind == "param":
+            par[:, names.index(name)] = v[idx[:, j]]
+        elif kind == "points":
+            for e, pts in v.items():
+                (start if e == "start" else end)[:] = pts[idx[:, j]]
+        else:
+            (start if kind == "start" else end)[:, comps.index(name)] = v[idx[:, j]]
+    return par, start, end, idx, sizes
+
+
+# -- reference jets -----------------------------------------------------------------
+
+
+def _profile(reference):
+    """The scalar profile ``s`` of a straight-line rest-to-rest reference
+    ``gamma = g0 + (gf - g0) s(t)`` (a :func:`rest_to_rest` of the seed's
+    profiles), or ``None`` if the reference is not one."""
+    from ..trajectories import rest_to_rest
+
+    t0, tf = reference.t0, reference.tf
+    g0 = reference.evaluate(t0, 0)[0, :, 0]
+    gf = reference.evaluate(tf, 0)[0, :, 0]
+    probe = t0 + (tf - t0) * np.array([0.07, 0.2, 0.31, 0.5, 0.66, 0.83, 0.95])
+    want = reference.evaluate(probe, 4)
+    orders = [None] + sorted({r for r in (getattr(reference, "rest_start", 0),) if r >= 1})
+    for profile in ("poly9", "three_phase"):
+        for rest in orders:
+            try:
+                s = rest_to_rest([0.0], [1.0], t0, tf, profile=profile, rest_order=rest)
+            except ServoDAEError:
+                continue
+            sv = s.evaluate(probe, 4)[:, 0, :]
+            got = (gf - g0)[None, :, None] * sv[:, None, :]
+            got[0] += g0[:, None]
+            if np.allclose(got, want, rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max())):
+                return s
+    return None
+
+
+# -- compiled loops without the GIL -------------------------------------------------
+
+_NOGIL_LOCK = threading.Lock()
+_NOGIL: dict[str, object] = {}
+
+#: The loops of a kernel module that the integrators and the outputs call.
+_LOOPS = ("bdf_run", "radau_run", "outputs_run", "block_run")
+
+
+def _nogil_module(kernels):
+    """A view of the kernel module whose loops release the GIL, so that the
+    cases of a chunk run on all cores: a loop compiled without ``nogil`` is
+    called through a small wrapper that is (generated and cached on disk
+    next to the kernels, compiled by Numba once per machine)."""
+    with _NOGIL_LOCK:
+        if kernels.key in _NOGIL:
+            return _NOGIL[kernels.key]
+        mod = kernels.module
+        wrap = [n for n in _LOOPS if hasattr(mod, n) and not getattr(mod, n).targetoptions.get("nogil")]
+        view = types.SimpleNamespace(**{k: v for k, v in vars(mod).items() if not k.startswith("__")})
+        if wrap:
+            lines = ["# generated by servodae.studies.sweep: loops of a kernel module without the GIL", "import sys", "from numba import njit"]
+            lines.append(f"_K = sys.modules[{mod.__name__!r}]")
+            for n in wrap:
+                lines += [f"_{n} = _K.{n}", "", "", "@njit(cache=True, nogil=True)", f"def {n}(*args):", f"    return _{n}(*args)"]
+            text = "\n".join(lines) + "\n"
+            from ..codegen.kernels import cache_dir
+            from ..io import write_text
+
+            path = cache_dir() / f"nogil_{kernels.key}_{hashlib.sha256(text.encode()).hexdigest()[:8]}.py"
+            if not path.exists() or path.read_text() != text:
+                write_text(path, text)
+            name = f"servodae_nogil_{kernels.key}"
+            spec = importlib.util.spec_from_file_location(name, path)
+            w = importlib.util.module_from_spec(spec)
+            sys.modules[name] = w
+            exec(compile(text, str(path), "exec", dont_inherit=True), w.__dict__)
+            for n in wrap:
+                setattr(view, n, getattr(w, n))
+        _NOGIL[kernels.key] = view
+        return view
+
+
+def _view(form, par, jets, module):
+    """``form`` with the case's parameters, jets and the GIL-free loops."""
+    v = copy.copy(form)
+    v.params = par
+    v.jets = jets
+    v.kernels = dataclasses.replace(form.kernels, module=module)
+    return v
+
+
+# -- the engine: everything that is done once ---------------------------------------
+
+
+@dataclasses.dataclass
+class _Plan:
+    """What a worker needs to rebuild the engine: the problem without its
+    caches (picklable), the method, the grid, what to keep."""
+
+    problem: object
+    method: str
+    t: np.ndarray
+    keep: tuple | None
+    errors: bool
+    vary_reference: bool
+
+    def key(self) -> str:
+        return hashlib.sha256(pickle.dumps((self.method, self.t.tobytes(), self.keep, self.errors, self.vary_reference, _problem_bytes(self.problem)))).hexdigest()
+
+
+def _portable(problem):
+    """A copy of ``problem`` without caches (they hold compiled code)."""
+    new = copy.copy(problem)
+    for k in tuple(problem._DERIVED_CACHES) + tuple(problem._MODEL_CACHES):
+        new.__dict__.pop(k, None)
+    new.__dict__.pop("_feasible_reference", None)
+    return new
+
+
+def _problem_bytes(problem) -> bytes:
+    return pickle.dumps(_portable(problem))
+
+
+class _Engine:
+    """The symbolic work, compilation and model-only checks of a sweep, done
+    once per process; :meth:`run` solves a chunk of cases."""
+
+    def __init__(self, plan: _Plan):
+        self.plan = plan
+        problem = self.problem = plan.problem
+        spec = METHOD_SPECS[plan.method]
+        self.integ = get_integrator(spec.integrator)
+        self.form = formulation(problem, spec.form)
+        self.flat = formulation(problem, "flat")
+        ref = exact_reference(problem)
+        if not isinstance(ref, FlatReference):
+            raise ModelError(f"sweep needs a differentially flat problem (its exact inverse on the grid); {problem.name!r} has internal dynamics")
+        self.ref = ref
+        self.t = plan.t
+        self.a = problem.a
+        self.mod = _nogil_module(self.form.kernels)
+        self.fmod = _nogil_module(self.flat.kernels)
+        self.param_names = [s.name for s in problem.param_symbols]
+        self.profile = _profile(problem.reference) if plan.vary_reference else None
+        if plan.vary_reference and self.profile is None:
+            raise ModelError(
+                f"the reference of {problem.name!r} is not a straight-line rest-to-rest maneuver "
+                "(servodae.rest_to_rest); a sweep over maneuvers needs one (with_reference(rest_to_rest(...)))"
+            )
+        self.order = max(self.form.gamma_order, self.flat.gamma_order)
+        ref0 = problem.reference
+        self.g0 = ref0.evaluate(ref0.t0, 0)[0, :, 0]
+        self.gf = ref0.evaluate(ref0.tf, 0)[0, :, 0]
+        self.S = self.profile.jets(self.t, self.order) if self.profile is not None else None
+        self.base_jets = problem.reference_jets(self.t, self.order)
+        # the problem's own start (the flat form at t0, from its initial guess)
+        self.y_base = self.ref.solve([self.t[0]])[1][0]
+        self.names = self.form.names
+        self.keep = list(plan.keep) if plan.keep is not None else list(self.names)
+        missing = [n for n in self.keep if n not in self.names]
+        if missing:
+            raise ModelError(f"sweep cannot keep {missing}: the quantities of {plan.method} on {problem.name!r} are {self.names}")
+        flat_names = set(self.flat.names)
+        self.err_names = [n for n in self.names if n in flat_names] if plan.errors else []
+        self._mass_checks()
+        self._factor_checks()
+        # the minimal coordinates enter the start only if they are unknowns of the form
+        extra = set(problem.minimal[0]) - set(problem.q) if isinstance(problem, CraneProblem) and problem.minimal is not None else set()
+        self._minimal = any(base_of(m) in extra for m in self.form.meanings)
+
+    # -- jets of a case ---------------------------------------------------------
+    def jets(self, start, end, t=None, order=None):
+        """Reference jets ``(len(t), (order + 1) a)`` of the case from ``start`` to ``end``."""
+        order = self.order if order is None else order
+        if self.profile is None:
+            return self.base_jets[:, : (order + 1) * self.a] if t is None else self.problem.reference_jets(t, order)
+        S = self.S if t is None else self.profile.jets(np.asarray(t, dtype=float), self.order)
+        d = np.asarray(end) - np.asarray(start)
+        out = S[:, : order + 1, None] * d[None, None, :]
+        out[:, 0, :] += start
+        return out.reshape(S.shape[0], (order + 1) * self.a)
+
+    # -- model-only work for the vectorized per-case checks ---------------------
+    def _mass_checks(self):
+        """Mass matrices at the initial guess as vectorized functions of the parameters."""
+        p = self.problem
+        self.mass = []
+        if isinstance(p, CraneProblem):
+            pt = {s: p.initial_guess.get(s, 1.0) for s in p.q}
+            for label, blk in (("M1", p.M1), ("M2", p.M2)):
+                self.mass.append((label, matrix_function(p.param_symbols, blk.xreplace(pt))))
+
+    def _factor_checks(self):
+        """The reference-only factors of det H_bar (Assumption 1), vectorized."""
+        self.factors = []
+        p = self.problem
+        if not isinstance(p, CraneProblem):
+            return
+        from ..analysis.assumption1 import det_factors
+        from ..analysis.feasibility import _force_condition
+
+        self.force = _force_condition(p)
+        args = list(p.gamma_symbols) + list(p.param_symbols)
+        for fac in det_factors(p):
+            if fac.reference_only:
+                self.factors.append((fac, matrix_function(args, sp.Matrix([fac.expr]))))
+
+    def check_params(self, par: np.ndarray) -> list[str | None]:
+        """Per case: why its parameters are not physical, or ``None``."""
+        out = [None] * par.shape[0]
+        for label, fn in self.mass:
+            M = np.asarray(fn(*par.T), dtype=float)
+            M = np.broadcast_to(M, (par.shape[0],) + M.shape[-2:])
+            finite = np.all(np.isfinite(M), axis=(1, 2))
+            ev = np.full(par.shape[0], -np.inf)
+            ev[finite] = np.linalg.eigvalsh((M[finite] + np.swapaxes(M[finite], 1, 2)) / 2)[:, 0]
+            for k in np.flatnonzero(~(ev > 0)):
+                if out[k] is None:
+                    vals = ", ".join(f"{n} = {v:g}" for n, v in zip(self.param_names, par[k]))
+                    what = "is not finite (a zero denominator)" if not finite[k] else f"is not positive definite (eigenvalue {ev[k]:.3g})"
+                    out[k] = f"mass matrix {label} at the initial guess {what}; masses and inertias must be positive ({vals})"
+        return out
+
+    def check_factors(self, gam: np.ndarray, par: np.ndarray) -> tuple[str, str] | None:
+        """The reference-only factors of det H_bar must keep their sign of t0."""
+        n = len(self.problem.gamma_symbols)
+        for fac, fn in self.factors:
+            v = fn(*gam[:, :n].T, *par)[:, 0, 0]
+            v0 = v[0]
+            wrong = np.flatnonzero(~(np.sign(v) == np.sign(v0))) if v0 != 0 else np.array([0])
+            if not wrong.size:
+                continue
+            k = int(wrong[0])
+            t = float(self.t[k])
+            if fac.component is not None and self.force is not None:
+                return "infeasible", (
+                    f"{self.force.quantity} would turn negative at t = {t:.6g} s: {fac.text} = {v[k]:.3g} "
+                    f"({fac.force_text} is a component of the cable force on the load); {self.force.remedy}"
+                )
+            return "assumption", f"Assumption 1 fails at t = {t:.6g} s: det H_bar has the factor {fac.text} = {v[k]:.3g}, which changes sign"
+        return None
+
+    # -- one chunk of cases -------------------------------------------------------
+    def run(self, par: np.ndarray, start: np.ndarray, end: np.ndarray) -> dict:
+        """Solve the cases ``par[k], start[k], end[k]``; arrays by name, with
+        ``status``, ``reason``, ``newton`` and ``err_<name>`` per case."""
+        K, T = par.shape[0], self.t.size
+        out = {n: np.full((K, T), np.nan) for n in self.keep}
+        status = np.array(["ok"] * K, dtype=object)
+        reason = np.array([""] * K, dtype=object)
+        newton = np.zeros(K, dtype=np.int64)
+        errs = {n: np.full(K, np.nan) for n in self.err_names}
+        bad_par = self.check_params(par)
+        for k in range(K):
+            try:
+                if bad_par[k] is not None:
+                    raise ParameterError(bad_par[k])
+                stats = self._case(par[k], start[k], end[k], out, errs, k)
+                newton[k] = stats.newton_iterations
+            except _CaseFailure as f:
+                status[k], reason[k] = f.status, str(f)
+            except IntegrationFailure as f:
+                status[k] = {Status.SINGULAR: "singular", Status.NONFINITE: "nonfinite", Status.CONDITION_FAILED: "newton"}.get(f.status, "newton")
+                reason[k] = str(f)
+            except InfeasibleTrajectoryError as f:
+                status[k], reason[k] = "infeasible", str(f)
+            except AssumptionError as f:
+                status[k], reason[k] = "assumption", str(f)
+            except ParameterError as f:
+                status[k], reason[k] = "parameter", str(f)
+            except (ServoDAEError, ArithmeticError, np.linalg.LinAlgError) as f:
+                status[k], reason[k] = "error", f"{type(f).__name__}: {f}"
+            if status[k] != "ok":
+                for n in self.keep:
+                    out[n][k] = np.nan
+                for n in self.err_names:
+                    errs[n][k] = np.nan
+        res = dict(values=out, status=status, reason=reason, newton=newton, errors=errs)
+        return res
+
+    def _case(self, par, start, end, out, errs, k):
+        gam = self.jets(start, end)
+        hit = self.check_factors(gam, par) if self.factors else None
+        if hit is not None:
+            raise _CaseFailure(*hit)
+
+        def jets(tt, order=None):
+            return self.jets(start, end, tt, order)
+
+        fv = _view(self.flat, par, lambda tt: jets(tt, self.flat.gamma_order), self.fmod)
+        gflat = gam[:, : (self.flat.gamma_order + 1) * self.a]
+        y0f = self._flat_start(fv, par, gflat[0])
+        block = BlockSolve()
+        if self.err_names or self.integ.kind == "algebraic":
+            Yf, _ = block.integrate(fv, self.t, y0f, gflat, what=f"flat reference (13a)-(13d) of case {k}")
+            ref = fv.named(Yf, gflat)
+        else:
+            Yf, _ = block.integrate(fv, self.t[:1], y0f, gflat[:1], what=f"flat form at t0 of case {k}")
+            ref = fv.named(Yf, gflat[:1])
+        if self.integ.kind == "algebraic":
+            vals, stats = ref, RunStats(steps=self.t.size)
+        else:
+            state = self._state(par, {n: v[:1] for n, v in ref.items()}, gam[0, : 3 * self.a])
+            y0 = self.form.y_from_state(state)
+            gform = gam[:, : (self.form.gamma_order + 1) * self.a]
+            sv = _view(self.form, par, lambda tt: jets(tt, self.form.gamma_order), self.mod)
+            Y, stats = self.integ.integrate(sv, self.t, y0, gform)
+            vals = sv.named(Y, gform)
+        for n in self.keep:
+            v = vals[n]
+            if not np.all(np.isfinite(v)):
+                i = int(np.flatnonzero(~np.isfinite(v))[0])
+                raise _CaseFailure("nonfinite", f"{n} is not finite at t = {self.t[i]:.6g} s; reduce dt")
+            out[n][k] = v
+        for n in self.err_names:
+            errs[n][k] = float(np.max(np.abs(vals[n] - ref[n])))
+        return stats
+
+    def _flat_start(self, fv, par, g0):
+        """The flat form at t0 for the case: continued from the problem's own
+        start along a straight path of the jets at t0 (so that Newton's
+        method stays on the problem's branch)."""
+        base = self.base_jets[0, : g0.size]
+        w = np.linspace(0.0, 1.0, START_PATH)
+        path = base[None, :] * (1 - w[:, None]) + g0[None, :] * w[:, None]
+        path[-1] = g0
+        Y, _ = BlockSolve().integrate(fv, w, self.y_base, path, what="flat form at t0 (continued from the problem's start)")
+        return Y[-1]
+
+    def _state(self, par, vals, jets0):
+        """Consistent values at t0 (:func:`servodae.reference.state_from` for the case's parameters)."""
+        from ..reference import state_from
+
+        problem = self.problem
+        if self._minimal:
+            problem = copy.copy(problem)
+            problem.params = dict(zip(problem.param_symbols, map(float, par)))
+            st = state_from(problem, vals, jets0)
+        elif isinstance(problem, CraneProblem) and problem.minimal is not None:
+            # the minimal coordinates are not unknowns of this form: skip their Gauss-Newton
+            bare = copy.copy(problem)
+            bare.minimal = None
+            st = state_from(bare, vals, jets0)
+        else:
+            st = state_from(problem, vals, jets0)
+        return st
+
+
+class _CaseFailure(Exception):
+    def __init__(self, status: str, message: str):
+        super().__init__(message)
+        self.status = status
+
+
+# -- process-level engine cache (threads and Dask workers) --------------------------
+
+_ENGINES: dict[str, _Engine] = {}
+_ENGINES_LOCK = threading.Lock()
+
+
+def _engine(plan: _Plan, key: str | None = None) -> _Engine:
+    key = key or plan.key()
+    with _ENGINES_LOCK:
+        eng = _ENGINES.get(key)
+        if eng is None:
+            eng = _ENGINES[key] = _Engine(plan)
+        return eng
+
+
+def _remote_chunk(plan_bytes: bytes, key: str, par, start, end) -> dict:
+    """A Dask task: the engine of this worker (built once, kernels from the
+    disk cache), then one chunk of cases."""
+    with _ENGINES_LOCK:
+        eng = _ENGINES.get(key)
+    if eng is None:
+        eng = _engine(pickle.loads(plan_bytes), key)
+    return eng.run(par, start, end)
+
+
+# -- the public call ------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """The solved cases (see :func:`sweep`); :meth:`to_dataset` gives the
+    :class:`xarray.Dataset`."""
+
+    problem: object
+    method: str
+    t: np.ndarray
+    params: np.ndarray
+    param_names: list
+    start: np.ndarray
+    end: np.ndarray
+    components: list
+    axes: list
+    grid_shape: tuple | None
+    values: dict
+    status: np.ndarray
+    reason: np.ndarray
+    newton: np.ndarray
+    errors: dict
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == "ok"
+
+    def to_dataset(self):
+        return to_dataset(self)
+
+
+def estimate(problem, method: str, dt: float, ncases: int, keep=None, t_end=None) -> dict:
+    """Memory of the result and arithmetic of a sweep, before it runs:
+    ``{"points": T, "bytes": ..., "steps": ...}``."""
+    t = time_grid(problem.reference, dt, t_end)
+    if keep is None:
+        spec = METHOD_SPECS[method]
+        n = len(formulation(problem, spec.form).names)
+    else:
+        n = len(keep)
+    return {"points": t.size, "bytes": 8 * ncases * t.size * n, "steps": ncases * (t.size - 1)}
+
+
+def sweep(
+    problem,
+    method: str = "be-redundant",
+    dt: float = 0.1,
+    params: Mapping | None = None,
+    maneuvers: Mapping | None = None,
+    *,
+    grid: bool = True,
+    t_end: float | None = None,
+    keep=None,
+    errors: bool = True,
+    workers: int | None = None,
+    chunk: int | None = None,
+    scheduler=None,
+    progress=None,
+) -> SweepResult:
+    """Solve ``problem`` with ``method`` for many parameter sets and maneuvers.
+
+    Parameters
+    ----------
+    problem : CraneProblem or ServoProblem
+        Differentially flat, with a reference; for a sweep over maneuvers a
+        straight-line :func:`~servodae.rest_to_rest` reference (its profile
+        is kept, the start and end points vary).
+    method : str
+        A key of :data:`servodae.METHOD_SPECS`.
+    dt : float
+        Step size.
+    params : mapping, optional
+        Parameter name -> 1-d values, e.g. ``{"m": np.linspace(50, 200, 16)}``.
+    maneuvers : mapping, optional
+        ``{"start": ..., "end": ...}``, each either a mapping component name
+        (``x``, ``y``, ``z`` for a crane) -> 1-d values (an axis of the
+        grid; the other components as in the problem), or an array of
+        points, shape (K, a) (start and end arrays paired row by row).
+    grid : bool
+        ``True``: every combination of the swept values (Cartesian product,
+        the first axis slowest); ``False``: the values taken together, case
+        by case (all of the same length, e.g. Monte-Carlo samples).
+    t_end : float, optional
+    keep : sequence of str, optional
+        The quantities to store (default: all of the method's); the memory
+        is ``8 * cases * len(t) * len(keep)`` bytes.
+    errors : bool
+        Also solve the exact inverse on the grid per case and store the
+        max-norm errors ``err_<name>``.
+    workers : int, optional
+        Threads (default: the number of cores), or Dask workers of the local cluster.
+    chunk : int, optional
+        Cases per thread task or Dask task.
+    scheduler : None, "local", str or distributed.Client
+        ``None``: threads in this process; ``"local"``: an embedded
+        ``distributed.LocalCluster`` with ``workers`` processes of one
+        thread; an address ``"tcp://..."``: that scheduler; or a client.
+    progress : callable or bool, optional
+        ``progress(n)`` is called with the number of cases done after each
+        chunk; ``True`` shows a tqdm progress bar.
+
+    Returns
+    -------
+    SweepResult
+        ``values[name]`` of shape (cases, len(t)); ``status``, ``reason``,
+        ``newton`` and ``errors[name]`` per case (NaN for a failed case).
+
+    Examples
+    --------
+    >>> import numpy as np, servodae
+    >>> res = servodae.sweep(servodae.models.planar(), "be-redundant", 0.1, params={"m": [50.0, 100.0]},
+    ...                      maneuvers={"start": {"z": [-4.0, -3.0]}})
+    >>> res.status.tolist(), res.values["M_w"].shape
+    (['ok', 'ok', 'ok', 'ok'], (4, 31))
+    """
+    if method not in METHOD_SPECS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
+    t = time_grid(problem.reference, dt, t_end)
+    _check_reference_once(problem)  # model and reference checks, once
+    axes = _axes(problem, params, maneuvers)
+    par, start, end, idx, sizes = _cases(problem, axes, grid)
+    vary = any(kind != "param" for kind, _, _ in axes)
+    plan = _Plan(_portable(problem), method, t, None if keep is None else tuple(keep), bool(errors), vary)
+    K = par.shape[0]
+    nw = max(1, int(workers or os.cpu_count() or 1))
+    size = int(chunk or max(1, min(256, math.ceil(K / (4 * nw)))))
+    bounds = [(a, min(a + size, K)) for a in range(0, K, size)]
+    bar = None
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=K, unit="case", desc=f"sweep {problem.name}")
+        report = bar.update
+    elif callable(progress):
+        done = [0]
+
+        def report(n):
+            done[0] += n
+            progress(done[0])
+
+    else:
+
+        def report(n):
+            return None
+
+    try:
+        if scheduler is None:
+            eng = _engine(plan)
+            parts = _run_threads(eng, par, start, end, bounds, nw, report)
+        else:
+            parts = _run_dask(plan, par, start, end, bounds, scheduler, nw, report)
+    finally:
+        if bar is not None:
+            bar.close()
+    eng_keep = parts[0]["values"].keys()
+    values = {n: np.concatenate([p["values"][n] for p in parts]) for n in eng_keep}
+    errs = {n: np.concatenate([p["errors"][n] for p in parts]) for n in parts[0]["errors"]}
+    status = np.concatenate([p["status"] for p in parts]).astype(str)
+    reason = np.concatenate([p["reason"] for p in parts]).astype(str)
+    newton = np.concatenate([p["newton"] for p in parts])
+    return SweepResult(
+        problem, method, t, par, [s.name for s in problem.param_symbols], start, end, _component_names(problem),
+        [(kind, name) for kind, name, _ in axes], tuple(sizes) if grid else None, values, status, reason, newton, errs,
+    )
+
+
+def _run_threads(eng, par, start, end, bounds, nw, report) -> list:
+    parts = [None] * len(bounds)
+    if nw == 1 or len(bounds) == 1:
+        for i, (a, b) in enumerate(bounds):
+            parts[i] = eng.run(par[a:b], start[a:b], end[a:b])
+            report(b - a)
+        return parts
+    with ThreadPoolExecutor(nw) as pool:
+        futs = {pool.submit(eng.run, par[a:b], start[a:b], end[a:b]): i for i, (a, b) in enumerate(bounds)}
+        for fut in as_completed(futs):
+            i = futs[fut]
+            parts[i] = fut.result()
+            report(bounds[i][1] - bounds[i][0])
+    return parts
+
+
+def _run_dask(plan, par, start, end, bounds, scheduler, nw, report) -> list:
+    try:
+        from distributed import Client, LocalCluster, as_completed as dask_completed
+    except ImportError:  # pragma: no cover - the dependency is declared
+        raise ModelError("scheduler= needs dask.distributed: pip install 'dask[distributed]'") from None
+    own = []
+    if scheduler == "local":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+        own = [client, cluster]
+    elif isinstance(scheduler, str):
+        client = Client(scheduler)
+        own = [client]
+    else:
+        client = scheduler
+    try:
+        blob = pickle.dumps(plan)
+        key = plan.key()
+        blob_f = client.scatter(blob, broadcast=True)
+        futs = [client.submit(_remote_chunk, blob_f, key, par[a:b], start[a:b], end[a:b], pure=False) for a, b in bounds]
+        index = {f.key: i for i, f in enumerate(futs)}
+        parts = [None] * len(bounds)
+        for fut in dask_completed(futs):
+            i = index[fut.key]
+            parts[i] = fut.result()
+            report(bounds[i][1] - bounds[i][0])
+        return parts
+    finally:
+        for obj in own:
+            obj.close()
+
+
+# -- results ----------------------------------------------------------------------------
+
+
+def _unit(problem, name: str) -> str:
+    units = getattr(getattr(problem, "presentation", None), "units", None) or {}
+    if name in units:
+        return units[name]
+    for suffix, per in (("_dot", "/s"), ("_hat", "/s"), ("_tilde", "/s^2")):
+        if name.endswith(suffix) and name[: -len(suffix)] in units:
+            return units[name[: -len(suffix)]] + per
+    return ""
+
+
+def to_dataset(res: SweepResult):
+    """The result as an :class:`xarray.Dataset`: dimensions ``(case, time)``,
+    every quantity by name with its unit, the swept parameters and the
+    maneuvers' start and end points as coordinates of ``case``, per case
+    ``status``, ``reason``, ``newton`` and ``err_<name>``."""
+    import xarray as xr
+
+    p = res.problem
+    coords = {"time": ("time", res.t, {"units": "s"}), "case": ("case", np.arange(res.status.size))}
+    swept = {name for kind, name in res.axes if kind == "param"}
+    for j, n in enumerate(res.param_names):
+        if n in swept:
+            coords[n] = ("case", res.params[:, j], {"units": _unit(p, n), "long_name": f"parameter {n}"})
+    for j, c in enumerate(res.components):
+        u = _unit(p, c)
+        coords[f"{c}_start"] = ("case", res.start[:, j], {"units": u, "long_name": f"{c} at the start of the maneuver"})
+        coords[f"{c}_end"] = ("case", res.end[:, j], {"units": u, "long_name": f"{c} at the end of the maneuver"})
+    data = {}
+    for n, v in res.values.items():
+        data[n] = (("case", "time"), v, {"units": _unit(p, n)})
+    for n, v in res.errors.items():
+        data[f"err_{n}"] = ("case", v, {"units": _unit(p, n), "long_name": f"max |{n} - {n}_REF| over time"})
+    data["status"] = ("case", res.status.astype(str), {"values": " ".join(STATUSES)})
+    data["reason"] = ("case", res.reason.astype(str))
+    data["newton"] = ("case", res.newton, {"long_name": "Newton iterations"})
+    controls = [s.name for s in p.u]
+    attrs = {
+        "model": p.name,
+        "method": res.method,
+        "dt": float(res.t[1] - res.t[0]) if res.t.size > 1 else 0.0,
+        "controls": " ".join(controls),
+        "axes": " ".join(f"{name}_{kind}" if kind in ("start", "end") else name for kind, name in res.axes),
+        "grid_shape": list(res.grid_shape) if res.grid_shape else [],
+        "cases_ok": int(np.sum(res.ok)),
+        "source": "servodae.sweep",
+    }
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def write_dataset(ds, path) -> None:
+    """Write the dataset atomically: netCDF (``.nc``, scipy engine) or Zarr (``.zarr``)."""
+    from ..io import atomic_path
+
+    path = os.fspath(path)
+    if path.endswith(".zarr"):
+        raise ModelError(f"{path}: Zarr output needs the zarr package, which servodae does not install; write a .nc file")
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine="scipy")

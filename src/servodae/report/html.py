@@ -37,7 +37,6 @@ import html
 import os
 import platform
 import re
-import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -116,49 +115,51 @@ def studies(quick: bool = False) -> list[_Entry]:
 
 # -- small helpers ---------------------------------------------------------------------
 class Progress:
-    """A plain-text progress bar on stderr.
+    """The progress bar of ``reproduce`` on stderr (tqdm).
 
     On a terminal the bar is redrawn in place; otherwise (log files, CI) one
-    line is printed per task.
+    line, formatted by tqdm, is printed per task.
     """
 
     def __init__(self, total: int, stream=None, enabled: bool = True, width: int = 28):
+        from tqdm import tqdm
+
         self.total = max(total, 1)
         self.done = 0
         self.stream = sys.stderr if stream is None else stream
         self.enabled = enabled
-        self.width = width
         self.start = time.perf_counter()
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-
-    def _line(self, label: str) -> str:
-        frac = self.done / self.total
-        fill = int(round(frac * self.width))
-        el = time.perf_counter() - self.start
-        return f"[{'#' * fill}{'-' * (self.width - fill)}] {self.done:>2}/{self.total} {el:6.1f} s  {label}"
+        self.format = "[{bar:%d}] {n_fmt}/{total_fmt} {elapsed}  {desc}" % width
+        self.bar = None
+        if enabled and self.tty:
+            self.bar = tqdm(total=self.total, file=self.stream, bar_format=self.format, dynamic_ncols=True)
 
     def step(self, label: str) -> None:
         """Announce the task that starts now."""
         if not self.enabled:
             return
-        line = self._line(label)
-        if self.tty:
-            cols = shutil.get_terminal_size((100, 20)).columns
-            self.stream.write("\r" + line[: cols - 1].ljust(cols - 1))
-        else:
-            self.stream.write(line + "\n")
+        if self.bar is not None:
+            self.bar.set_description_str(label, refresh=True)
+            return
+        from tqdm import tqdm
+
+        line = tqdm.format_meter(self.done, self.total, time.perf_counter() - self.start, ascii=True, bar_format=self.format, prefix=label)
+        self.stream.write(line + "\n")
         self.stream.flush()
 
     def advance(self) -> None:
         self.done += 1
+        if self.bar is not None:
+            self.bar.update(1)
 
     def finish(self, label: str = "done") -> None:
+        if self.bar is not None:
+            self.bar.update(self.total - self.done)
         self.done = self.total
-        if self.enabled:
-            self.step(label)
-            if self.tty:
-                self.stream.write("\n")
-                self.stream.flush()
+        self.step(label)
+        if self.bar is not None:
+            self.bar.close()
 
 
 def fit_order(dt: Sequence[float], err: Sequence[float], floor: float = 1e-11, last: int = 3) -> float | None:

@@ -347,6 +347,7 @@ class _Engine:
         """The reference-only factors of det H_bar (Assumption 1), vectorized."""
         self.factors = []
         p = self.problem
+        self.ngam = len(p.gamma_symbols)
         if not isinstance(p, CraneProblem):
             return
         from ..analysis.assumption1 import det_factors
@@ -376,7 +377,7 @@ class _Engine:
 
     def check_factors(self, gam: np.ndarray, par: np.ndarray) -> tuple[str, str] | None:
         """The reference-only factors of det H_bar must keep their sign of t0."""
-        n = len(self.problem.gamma_symbols)
+        n = self.ngam
         for fac, fn in self.factors:
             v = fn(*gam[:, :n].T, *par)[:, 0, 0]
             v0 = v[0]

@@ -740,6 +740,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     p.set_defaults(func=cmd_models)
+    from .sweep import add_sweep_parser
+
+    add_sweep_parser(sub, sys.modules[__name__])
     return parser
 
 

@@ -94,7 +94,7 @@ def _axes(problem, params, maneuvers) -> list[tuple[str, str, object]]:
     known = [s.name for s in problem.param_symbols]
     for k, v in (params or {}).items():
         if k not in known:
-            raise ParameterError(f"unknown parameter {k!r} in the sweep; the model {problem.name!r} has {known}")
+            raise ParameterError(f"unknown parameter {k!r} in the sweep; the parameters of {problem.name!r} are {', '.join(known)}")
         axes.append(("param", k, _values(k, v)))
     comps = _component_names(problem)
     man = dict(maneuvers or {})
@@ -109,7 +109,7 @@ def _axes(problem, params, maneuvers) -> list[tuple[str, str, object]]:
         if isinstance(spec, Mapping):
             for c, v in spec.items():
                 if c not in comps:
-                    raise ParameterError(f"maneuvers[{end!r}] names {c!r}; the reference components are {comps}")
+                    raise ParameterError(f"maneuvers[{end!r}] names {c!r}; the components of the reference of {problem.name!r} are {', '.join(comps)}")
                 axes.append((end, c, _values(f"{c}_{end}", v)))
         else:
             pts = np.asarray(spec, dtype=float)
@@ -307,12 +307,13 @@ class _Engine:
         self.S = self.profile.jets(self.t, self.order) if self.profile is not None else None
         self.base_jets = problem.reference_jets(self.t, self.order)
         # the problem's own start (the flat form at t0, from its initial guess)
+        self.guess = self.ref._guess()
         self.y_base = self.ref.solve([self.t[0]])[1][0]
         self.names = self.form.names
         self.keep = list(plan.keep) if plan.keep is not None else list(self.names)
         missing = [n for n in self.keep if n not in self.names]
         if missing:
-            raise ModelError(f"sweep cannot keep {missing}: the quantities of {plan.method} on {problem.name!r} are {self.names}")
+            raise ModelError(f"sweep cannot keep {', '.join(missing)}: the quantities of {plan.method} on {problem.name!r} are {', '.join(self.names)}")
         flat_names = set(self.flat.names)
         self.err_names = [n for n in self.names if n in flat_names] if plan.errors else []
         self._mass_checks()
@@ -325,7 +326,7 @@ class _Engine:
     def jets(self, start, end, t=None, order=None):
         """Reference jets ``(len(t), (order + 1) a)`` of the case from ``start`` to ``end``."""
         order = self.order if order is None else order
-        if self.profile is None:
+        if self.profile is None or (np.array_equal(start, self.g0) and np.array_equal(end, self.gf)):
             return self.base_jets[:, : (order + 1) * self.a] if t is None else self.problem.reference_jets(t, order)
         S = self.S if t is None else self.profile.jets(np.asarray(t, dtype=float), self.order)
         d = np.asarray(end) - np.asarray(start)
@@ -443,22 +444,28 @@ class _Engine:
 
         fv = _view(self.flat, par, lambda tt: jets(tt, self.flat.gamma_order), self.fmod)
         gflat = gam[:, : (self.flat.gamma_order + 1) * self.a]
-        y0f = self._flat_start(fv, par, gflat[0])
+        y0f, from_guess = self._flat_start(fv, par, gflat[0])
         block = BlockSolve()
         if self.err_names or self.integ.kind == "algebraic":
-            Yf, _ = block.integrate(fv, self.t, y0f, gflat, what=f"flat reference (13a)-(13d) of case {k}")
+            # as the solution's reference: from the initial guess when the start is the problem's own
+            Yf, _ = block.integrate(fv, self.t, self.guess if from_guess else y0f, gflat, what="flat reference (13a)-(13d)")
             ref = fv.named(Yf, gflat)
-        else:
-            Yf, _ = block.integrate(fv, self.t[:1], y0f, gflat[:1], what=f"flat form at t0 of case {k}")
-            ref = fv.named(Yf, gflat[:1])
+        at_t0 = fv.named(y0f[None, :], gflat[:1])
         if self.integ.kind == "algebraic":
             vals, stats = ref, RunStats(steps=self.t.size)
         else:
-            state = self._state(par, {n: v[:1] for n, v in ref.items()}, gam[0, : 3 * self.a])
+            state = self._state(par, at_t0, gam[0, : 3 * self.a])
             y0 = self.form.y_from_state(state)
             gform = gam[:, : (self.form.gamma_order + 1) * self.a]
             sv = _view(self.form, par, lambda tt: jets(tt, self.form.gamma_order), self.mod)
-            Y, stats = self.integ.integrate(sv, self.t, y0, gform)
+            try:
+                Y, stats = self.integ.integrate(sv, self.t, y0, gform)
+            except IntegrationFailure as failure:
+                if failure.status is Status.CONDITION_FAILED and not self.err_names:
+                    # as solve does: the exact solution up to there tells an infeasible path from a Newton jump
+                    n = int(np.searchsorted(self.t, failure.time)) + 1
+                    block.integrate(fv, self.t[:n], y0f, gflat[:n], what="flat reference (13a)-(13d)")
+                raise
             vals = sv.named(Y, gform)
         for n in self.keep:
             v = vals[n]
@@ -475,11 +482,14 @@ class _Engine:
         start along a straight path of the jets at t0 (so that Newton's
         method stays on the problem's branch)."""
         base = self.base_jets[0, : g0.size]
+        if np.array_equal(base, g0):  # the problem's own start: as solve computes it
+            Y, _ = BlockSolve().integrate(fv, self.t[:1], self.guess, g0[None, :], what="flat form (13a)-(13d) at t0")
+            return Y[0], True
         w = np.linspace(0.0, 1.0, START_PATH)
         path = base[None, :] * (1 - w[:, None]) + g0[None, :] * w[:, None]
         path[-1] = g0
-        Y, _ = BlockSolve().integrate(fv, w, self.y_base, path, what="flat form at t0 (continued from the problem's start)")
-        return Y[-1]
+        Y, _ = BlockSolve().integrate(fv, w, self.y_base, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
+        return Y[-1], False
 
     def _state(self, par, vals, jets0):
         """Consistent values at t0 (:func:`servodae.reference.state_from` for the case's parameters)."""
@@ -734,7 +744,7 @@ def _run_dask(plan, par, start, end, bounds, scheduler, nw, report) -> list:
     try:
         blob = pickle.dumps(plan)
         key = plan.key()
-        blob_f = client.scatter(blob, broadcast=True)
+        blob_f = client.scatter(blob, broadcast=True, hash=False)
         futs = [client.submit(_remote_chunk, blob_f, key, par[a:b], start[a:b], end[a:b], pure=False) for a, b in bounds]
         index = {f.key: i for i, f in enumerate(futs)}
         parts = [None] * len(bounds)

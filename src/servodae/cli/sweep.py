@@ -1,0 +1,191 @@
+"""``servodae sweep``: one model, many parameter sets and maneuvers.
+
+A thin layer over :func:`servodae.sweep`: grids from the command line
+(``--param m=50:200:16``, ``--from 5,0,-6:-3:8``), an estimate of memory
+and run time before any work (refused over the limits of ``solve``), a
+progress bar, a netCDF file and a figure, both written atomically.  The
+shared conventions -- one-line errors with exit code 2, output checks,
+limits -- are those of :mod:`servodae.cli.main`, passed in as ``cli`` (this
+module does not import it: imports flow one way).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+__all__ = ["add_sweep_parser", "parse_range", "cmd_sweep"]
+
+#: Per step and case, the work of the exact inverse beside the method (measured: about as much as backward Euler).
+ERRORS_FACTOR = 2.0
+
+
+def parse_range(text: str, what: str) -> list[float]:
+    """``"a"`` -> ``[a]``; ``"a:b:n"`` -> ``n`` values from ``a`` to ``b``; ``"a,b,c"`` is not a range."""
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            vals = [float(parts[0])]
+        elif len(parts) == 3:
+            a, b, n = float(parts[0]), float(parts[1]), parts[2]
+            if not n.isdigit() or int(n) < 1:
+                raise argparse.ArgumentTypeError(f"{what}: the number of values in {text!r} must be a positive integer, e.g. 50:200:16")
+            vals = [float(v) for v in _linspace(a, b, int(n))]
+        else:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected a number or a range START:STOP:COUNT such as 50:200:16, got {text!r}") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"{what}: values must be finite numbers, got {text!r}")
+    return vals
+
+
+def _linspace(a: float, b: float, n: int):
+    import numpy as np
+
+    return np.linspace(a, b, n).tolist()
+
+
+def _param(text: str):
+    name, eq, rng = text.partition("=")
+    if not eq or not name.strip():
+        raise argparse.ArgumentTypeError(f"--param expects NAME=START:STOP:COUNT (e.g. m=50:200:16) or NAME=VALUE, got {text!r}")
+    return name.strip(), parse_range(rng.strip(), f"--param {name.strip()}")
+
+
+def _point_grid(text: str):
+    """``5,0,-6:-3:8``: per component a number or a range."""
+    comps = text.replace(" ", "").split(",")
+    if not all(comps):
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers or ranges such as 5,0,-6:-3:8, got {text!r}")
+    return [parse_range(c, "--from/--to") for c in comps]
+
+
+def add_sweep_parser(sub, cli) -> None:
+    """Register ``servodae sweep`` on the subparsers ``sub`` of the main parser (module ``cli``)."""
+    p = sub.add_parser(
+        "sweep",
+        help="solve many parameter sets and maneuvers at once, write netCDF / plot",
+        description=cli._para(
+            "Solve MODEL with one method for every combination of the swept values: parameters (--param, repeated) "
+            "and the start or end of the load's rest-to-rest maneuver (--from, --to; per component a number or a range "
+            "START:STOP:COUNT). Every case is solved by the compiled loops in parallel; a case that fails (infeasible, "
+            "Newton failure) is recorded with its reason and the others go on. Writes an xarray/netCDF file with "
+            "dimensions (case, time), every quantity by name with its unit, the swept values as coordinates, the "
+            "status and the errors against the exact solution per case; and a figure of the envelope of every control "
+            "and of its peak over the grid."
+        ),
+        epilog=(
+            "examples:\n"
+            "  servodae sweep rotary --param m=50:200:16 --from 5,0,-6:-3:16 --dt 0.1 --out study.nc --plot study.png\n"
+            "  servodae sweep planar --param m=50:150:5 --param m_t=5:20:4 --keep F_t,M_w --out masses.nc\n"
+            "  servodae sweep rotary --param m=50:200:8 --scheduler local --workers 2 --out study.nc"
+        ),
+        formatter_class=cli._Formatter,
+    )
+    p.add_argument("model", metavar="MODEL", help=cli.MODEL_HELP)
+    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=A:B:N", help="sweep parameter NAME over N values from A to B (or one value); repeat for a grid")
+    p.add_argument("--from", dest="start", type=_point_grid, metavar="X0,..", help="start of the load's maneuver, per component a number or a range, e.g. 5,0,-6:-3:8")
+    p.add_argument("--to", dest="end", type=_point_grid, metavar="XF,..", help="end of the maneuver, the same way")
+    p.add_argument("--method", default="be-redundant", metavar="M", help="solution method, as for 'servodae solve' (default: be-redundant)")
+    p.add_argument("--dt", type=cli._positive_float("--dt"), default=0.1, metavar="DT", help="step size in s (default: 0.1)")
+    p.add_argument("--keep", metavar="NAMES", help="comma-separated quantities to store (default: all)")
+    p.add_argument("--no-errors", action="store_true", help="do not solve the exact inverse per case (half the work; no err_* figures)")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="threads, or Dask workers with --scheduler local (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDR", help="'local' for an embedded Dask LocalCluster, or a scheduler address tcp://host:port")
+    p.add_argument("--out", metavar="FILE.nc", help="write the study as netCDF")
+    p.add_argument("--plot", metavar="FILE.png", help="envelope of every control and its peak over the grid; .png, .svg or .pdf")
+    p.add_argument("--no-progress", action="store_true", help="do not show the progress bar on stderr")
+    p.set_defaults(func=lambda args: cmd_sweep(args, cli))
+
+
+def _maneuvers(problem, start, end, option_names=("--from", "--to")):
+    comps = [s.name for s in (problem.x if hasattr(problem, "x") else problem.gamma)]
+    out = {}
+    for opt, spec, key in zip(option_names, (start, end), ("start", "end")):
+        if spec is None:
+            continue
+        if len(spec) != len(comps):
+            raise ValueError(f"{opt} needs {len(comps)} components ({', '.join(comps)}) for {problem.name}, got {len(spec)}")
+        out[key] = {c: v for c, v in zip(comps, spec)}
+    return out
+
+
+def cmd_sweep(args, cli) -> int:
+    import numpy as np
+
+    from ..solving import METHOD_SPECS
+    from ..studies.sweep import estimate, sweep, write_dataset
+
+    if args.method not in METHOD_SPECS:
+        raise cli.UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
+    if args.workers is not None and args.workers < 1:
+        raise cli.UserError(f"--workers must be a positive number, got {args.workers}")
+    cli._check_output(args.out, "--out", (".nc",))
+    cli._check_output(args.plot, "--plot", (".png", ".svg", ".pdf"))
+    cli._check_distinct(("--out", args.out), ("--plot", args.plot))
+    if args.out is None and args.plot is None:
+        print("(use --out FILE.nc to save the study, --plot FILE.png for its figure)")
+    names = [n for n, _ in args.param]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise cli.UserError(f"--param {twice[0]} is given twice; give each parameter once")
+    problem = cli.load_model(args.model)
+    if problem.reference is None:
+        raise cli.UserError(f"model {args.model} has no reference trajectory; give problem() a reference=... (e.g. servodae.rest_to_rest)")
+    params = dict(args.param)
+    maneuvers = _maneuvers(problem, args.start, args.end)
+    keep = None
+    if args.keep:
+        keep = [k.strip() for k in args.keep.split(",") if k.strip()]
+    ncases = int(np.prod([len(v) for v in params.values()] + [len(v) for m in maneuvers.values() for v in m.values()]))
+    est = estimate(problem, args.method, args.dt, ncases, keep)
+    nw = args.workers or os.cpu_count() or 1
+    per_step = cli._unknowns(problem) * cli.SECONDS_PER_UNKNOWN * (1 if args.no_errors else ERRORS_FACTOR)
+    secs = est["steps"] * per_step / nw
+    need = est["bytes"] * 1.5  # the result and its copy in the dataset
+    limit = cli._memory_limit()
+    if need > limit or secs > cli.TIME_LIMIT:
+        raise cli.UserError(
+            f"{ncases} cases x {est['points']} points need about {cli._size(need)} of memory and {cli._time(secs)} "
+            f"(limits {cli._size(limit)}, {cli._time(cli.TIME_LIMIT)}); sweep fewer values, a larger --dt, or keep "
+            "fewer quantities (--keep F_t,M_w; SERVODAE_MEMORY_LIMIT=GB raises the memory limit)"
+        )
+    print(
+        f"sweep {problem.name}: {ncases} cases x {est['points']} points with {args.method} at dt = {args.dt:g} s; "
+        f"estimate at most {cli._time(secs)} on {nw} {'Dask workers' if args.scheduler else 'threads'} and {cli._size(need)} of memory",
+        flush=True,
+    )
+    scheduler = args.scheduler
+    if scheduler is not None and scheduler != "local" and "://" not in scheduler:
+        raise cli.UserError(f"--scheduler {scheduler!r}: give 'local' or a scheduler address such as tcp://127.0.0.1:8786")
+    res = sweep(
+        problem, args.method, args.dt, params=params, maneuvers=maneuvers, keep=keep, errors=not args.no_errors,
+        workers=args.workers, scheduler=scheduler, progress=not args.no_progress,
+    )
+    ds = res.to_dataset()
+    ok = res.ok
+    lines = [f"solved {int(ok.sum())} of {ok.size} cases"]
+    for st in sorted(set(res.status) - {"ok"}):
+        sel = np.flatnonzero(res.status == st)
+        lines.append(f"  {sel.size} {st}: e.g. case {sel[0]}: {res.reason[sel[0]]}")
+    for c in [s.name for s in problem.u]:
+        if c in res.values and ok.any():
+            peak = np.max(np.abs(res.values[c][ok]), axis=1)
+            unit = ds[c].attrs.get("units", "")
+            lines.append(f"peak |{c}| over the cases: {peak.min():.4g} ... {peak.max():.4g}{' ' + unit if unit else ''}")
+    if res.errors and ok.any():
+        worst = {n: float(np.nanmax(v)) for n, v in res.errors.items() if n in [s.name for s in problem.u]}
+        if worst:
+            lines.append("max |NUM - REF| over the cases: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
+    if args.out:
+        write_dataset(ds, args.out)
+        lines.append(f"wrote {args.out}: dimensions case {ok.size}, time {res.t.size}; variables {', '.join(list(res.values)[:6])}{', ...' if len(res.values) > 6 else ''}")
+    if args.plot:
+        from ..report.sweep_figures import plot_sweep
+
+        plot_sweep(ds, args.plot)
+        lines.append(f"wrote {args.plot}")
+    print("\n".join(lines))
+    return 0

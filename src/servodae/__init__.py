@@ -80,6 +80,7 @@ from .solving import METHOD_SPECS, MethodSpec, flat_solution, integrate, solve
 from .analysis import Assumption1Report, Realization, analyze, check_assumption1, check_feasibility, differentiation_index, realization
 from .verification import Verification, verify
 from .studies import compare_projection
+from .studies.sweep import sweep
 
 from . import models
 
@@ -155,5 +156,6 @@ __all__ = [
     "verify",
     "Verification",
     "compare_projection",
+    "sweep",
     "models",
 ]

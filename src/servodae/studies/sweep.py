@@ -321,6 +321,7 @@ class _Engine:
         # the minimal coordinates enter the start only if they are unknowns of the form
         extra = set(problem.minimal[0]) - set(problem.q) if isinstance(problem, CraneProblem) and problem.minimal is not None else set()
         self._minimal = any(base_of(m) in extra for m in self.form.meanings)
+        self._plan = None
 
     # -- jets of a case ---------------------------------------------------------
     def jets(self, start, end, t=None, order=None):
@@ -454,8 +455,7 @@ class _Engine:
         if self.integ.kind == "algebraic":
             vals, stats = ref, RunStats(steps=self.t.size)
         else:
-            state = self._state(par, at_t0, gam[0, : 3 * self.a])
-            y0 = self.form.y_from_state(state)
+            y0 = self._start(par, at_t0, gam[0, : 3 * self.a])
             gform = gam[:, : (self.form.gamma_order + 1) * self.a]
             sv = _view(self.form, par, lambda tt: jets(tt, self.form.gamma_order), self.mod)
             try:
@@ -490,6 +490,30 @@ class _Engine:
         path[-1] = g0
         Y, _ = BlockSolve().integrate(fv, w, self.y_base, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
         return Y[-1], False
+
+    def _start(self, par, vals, jets0) -> np.ndarray:
+        """The consistent start of the form from the flat solution at t0
+        (``vals`` by name, shape (1,)) and the jets there."""
+        if self._minimal:  # Gauss-Newton on the coordinate map, with the case's parameters
+            return self.form.y_from_state(self._state(par, vals, jets0))
+        if self._plan is None:
+            self._plan = self._start_plan(par, vals, jets0)
+        names, cols = self._plan
+        flat = np.array([vals[n][0] for n in names]) if names else np.zeros(0)
+        src = np.concatenate([flat, jets0])
+        return src[cols]
+
+    def _start_plan(self, par, vals, jets0):
+        """Where each unknown of the start comes from, found once by running
+        :func:`~servodae.reference.state_from` on distinct tags: a flat
+        quantity or a jet."""
+        names = sorted(vals)
+        tags = {n: np.array([float(i + 1)]) for i, n in enumerate(names)}
+        jtags = float(len(names) + 1) + np.arange(jets0.size, dtype=float)
+        y = self.form.y_from_state(self._state(par, tags, jtags))
+        src = np.concatenate([[float(i + 1) for i in range(len(names))], jtags])
+        cols = np.array([int(np.flatnonzero(src == v)[0]) for v in y])
+        return names, cols
 
     def _state(self, par, vals, jets0):
         """Consistent values at t0 (:func:`servodae.reference.state_from` for the case's parameters)."""

@@ -19,7 +19,10 @@ reference jets and must reproduce servodae's unknowns to a printed relative
 tolerance before it is timed.  Times are the best of several runs (the
 machine is shared).  The flat reference (13) at 10^6 points is compared with
 the same SymPy equations evaluated by ``lambdify(..., "numpy")`` in a
-vectorized Newton (:mod:`flat_peer`).  The last line is
+vectorized Newton (:mod:`flat_peer`).  The design study of :mod:`sweep`
+(10,000 rotary cases in one ``servodae.sweep`` call against a Python loop
+over ``solve``) prints ``sweep: cases_per_s=<X> vs_loop=<Y>`` before the
+last line.  The last line is
 ``ratios: vs_naive=<X> vs_casadi_jit=<Y>``: the peer's time over servodae's
 whole ``solve`` for the rotary crane at dt = 1e-4 (200,000 steps).
 """
@@ -476,6 +479,12 @@ def main() -> int:
     if args.profile:
         profile(args.quick)
 
+    print("\ndesign study (bench/sweep.py):")
+    from sweep import measure as measure_sweep
+
+    sw = measure_sweep(20 if args.quick else 100, cluster=not args.quick)
+    sweep_line = f"sweep: cases_per_s={sw['cases_per_s']:.0f} vs_loop={sw['vs_loop']:.1f}"
+
     print(f"\nwall time of this benchmark: {time.perf_counter() - t_start:.0f} s")
     rc = cases[RATIO_CASE]
     rest = [c for k, c in cases.items() if k != RATIO_CASE]
@@ -484,6 +493,7 @@ def main() -> int:
             print(f"{c.name} dt={c.dt:g}: vs_naive={c.t_naive / c.t_solve:.0f} vs_casadi_jit={c.t_casadi / c.t_solve:.2f}"
                   + (f" (bare loop: vs_casadi_jit={c.t_casadi / c.t_bare:.2f})" if c.t_bare else ""))
     if rc.error:
+        print(sweep_line)
         print("ratios: vs_naive=nan vs_casadi_jit=nan")
         return 1
     vn = rc.t_naive / rc.t_solve
@@ -493,6 +503,7 @@ def main() -> int:
         if rc.t_casadi is not None:
             extra += f" vs_casadi_jit={rc.t_casadi / rc.t_bare:.2f}"
         print(f"rotary dt=0.0001 ({extra}); naive timed on {NAIVE_MAX_STEPS} steps and scaled")
+    print(sweep_line)
     print(f"ratios: vs_naive={vn:.0f} vs_casadi_jit={vc:.2f}")
     return 0
 

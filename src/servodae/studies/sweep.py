@@ -322,6 +322,8 @@ class _Engine:
         extra = set(problem.minimal[0]) - set(problem.q) if isinstance(problem, CraneProblem) and problem.minimal is not None else set()
         self._minimal = any(base_of(m) in extra for m in self.form.meanings)
         self._plan = None
+        # kept quantities that are unknowns of the form need no outputs kernel
+        self._columns_only = set(self.keep) | set(self.err_names) <= set(self.form.variable_names)
 
     # -- jets of a case ---------------------------------------------------------
     def jets(self, start, end, t=None, order=None):
@@ -348,6 +350,8 @@ class _Engine:
     def _factor_checks(self):
         """The reference-only factors of det H_bar (Assumption 1), vectorized."""
         self.factors = []
+        self.factor_params = np.zeros(0, dtype=int)
+        self._factor_seen = {}
         p = self.problem
         self.ngam = len(p.gamma_symbols)
         if not isinstance(p, CraneProblem):
@@ -357,9 +361,12 @@ class _Engine:
 
         self.force = _force_condition(p)
         args = list(p.gamma_symbols) + list(p.param_symbols)
+        used = set()
         for fac in det_factors(p):
             if fac.reference_only:
                 self.factors.append((fac, matrix_function(args, sp.Matrix([fac.expr]))))
+                used |= fac.expr.free_symbols
+        self.factor_params = np.array([i for i, s in enumerate(p.param_symbols) if s in used], dtype=int)
 
     def check_params(self, par: np.ndarray) -> list[str | None]:
         """Per case: why its parameters are not physical, or ``None``."""
@@ -397,11 +404,13 @@ class _Engine:
         return None
 
     # -- one chunk of cases -------------------------------------------------------
-    def run(self, par: np.ndarray, start: np.ndarray, end: np.ndarray) -> dict:
+    def run(self, par: np.ndarray, start: np.ndarray, end: np.ndarray, out: dict | None = None) -> dict:
         """Solve the cases ``par[k], start[k], end[k]``; arrays by name, with
-        ``status``, ``reason``, ``newton`` and ``err_<name>`` per case."""
+        ``status``, ``reason``, ``newton`` and ``err_<name>`` per case
+        (``out``: arrays (K, T) by name to write the values into)."""
         K, T = par.shape[0], self.t.size
-        out = {n: np.full((K, T), np.nan) for n in self.keep}
+        if out is None:
+            out = {n: np.empty((K, T)) for n in self.keep}
         status = np.array(["ok"] * K, dtype=object)
         reason = np.array([""] * K, dtype=object)
         newton = np.zeros(K, dtype=np.int64)
@@ -436,7 +445,12 @@ class _Engine:
 
     def _case(self, par, start, end, out, errs, k):
         gam = self.jets(start, end)
-        hit = self.check_factors(gam, par) if self.factors else None
+        hit = None
+        if self.factors:  # they depend on the maneuver and a few parameters: once per distinct pair
+            key = (start.tobytes(), end.tobytes(), par[self.factor_params].tobytes())
+            hit = self._factor_seen.get(key, False)
+            if hit is False:
+                hit = self._factor_seen[key] = self.check_factors(gam, par)
         if hit is not None:
             raise _CaseFailure(*hit)
 
@@ -466,7 +480,10 @@ class _Engine:
                     n = int(np.searchsorted(self.t, failure.time)) + 1
                     block.integrate(fv, self.t[:n], y0f, gflat[:n], what="flat reference (13a)-(13d)")
                 raise
-            vals = sv.named(Y, gform)
+            if self._columns_only:
+                vals = {n: Y[:, i] for i, n in enumerate(self.form.variable_names)}
+            else:
+                vals = sv.named(Y, gform)
         for n in self.keep:
             v = vals[n]
             if not np.all(np.isfinite(v)):
@@ -720,8 +737,10 @@ def sweep(
     finally:
         if bar is not None:
             bar.close()
-    eng_keep = parts[0]["values"].keys()
-    values = {n: np.concatenate([p["values"][n] for p in parts]) for n in eng_keep}
+    if parts[0].get("whole"):
+        values = parts[0]["values"]
+    else:
+        values = {n: np.concatenate([p["values"][n] for p in parts]) for n in parts[0]["values"]}
     errs = {n: np.concatenate([p["errors"][n] for p in parts]) for n in parts[0]["errors"]}
     status = np.concatenate([p["status"] for p in parts]).astype(str)
     reason = np.concatenate([p["reason"] for p in parts]).astype(str)
@@ -733,18 +752,25 @@ def sweep(
 
 
 def _run_threads(eng, par, start, end, bounds, nw, report) -> list:
+    # every chunk writes into its rows of the result: no copy of the whole at the end
+    values = {n: np.empty((par.shape[0], eng.t.size)) for n in eng.keep}
     parts = [None] * len(bounds)
+
+    def run(a, b):
+        return eng.run(par[a:b], start[a:b], end[a:b], {n: v[a:b] for n, v in values.items()})
+
     if nw == 1 or len(bounds) == 1:
         for i, (a, b) in enumerate(bounds):
-            parts[i] = eng.run(par[a:b], start[a:b], end[a:b])
+            parts[i] = run(a, b)
             report(b - a)
-        return parts
-    with ThreadPoolExecutor(nw) as pool:
-        futs = {pool.submit(eng.run, par[a:b], start[a:b], end[a:b]): i for i, (a, b) in enumerate(bounds)}
-        for fut in as_completed(futs):
-            i = futs[fut]
-            parts[i] = fut.result()
-            report(bounds[i][1] - bounds[i][0])
+    else:
+        with ThreadPoolExecutor(nw) as pool:
+            futs = {pool.submit(run, a, b): i for i, (a, b) in enumerate(bounds)}
+            for fut in as_completed(futs):
+                i = futs[fut]
+                parts[i] = fut.result()
+                report(bounds[i][1] - bounds[i][0])
+    parts[0] = dict(parts[0], values=values, whole=True)
     return parts
 
 

@@ -169,3 +169,15 @@ def test_dask_local_cluster_identical(planar, tmp_path, monkeypatch):
         np.testing.assert_array_equal(res.values[n], local.values[n])
     for n in local.errors:
         np.testing.assert_array_equal(res.errors[n], local.errors[n])
+
+
+def test_readme_design_study_example(monkeypatch, tmp_path, capsys):
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "servodae.sweep(" in b)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block, "README.md", "exec"), {})
+    ok, peak = capsys.readouterr().out.split()
+    assert int(ok) == 64 and -60.0 < float(peak) < -45.0  # M_w < 0 holds the load: its largest value is that of the lightest load

@@ -51,7 +51,7 @@ from ..errors import (
 )
 from ..formulations import formulation
 from ..integrators import BlockSolve, IntegrationFailure, RunStats, get_integrator
-from ..problems import CraneProblem, ServoProblem
+from ..problems import CraneProblem
 from ..reference import FlatReference, exact_reference
 from ..solving import METHOD_SPECS, _check_reference_once, time_grid
 from ..symbolic import matrix_function
@@ -271,7 +271,10 @@ def _portable(problem):
 
 
 def _problem_bytes(problem) -> bytes:
-    return pickle.dumps(_portable(problem))
+    try:
+        return pickle.dumps(_portable(problem))
+    except (pickle.PicklingError, TypeError, AttributeError):  # e.g. a lambda on a user's problem: this process only
+        return f"object {id(problem)}".encode()
 
 
 class _Engine:
@@ -560,6 +563,8 @@ class _CaseFailure(Exception):
 # -- process-level engine cache (threads and Dask workers) --------------------------
 
 _ENGINES: dict[str, _Engine] = {}
+#: Engines kept per process (each holds its problem and compiled formulations).
+MAX_ENGINES = 8
 _ENGINES_LOCK = threading.Lock()
 
 
@@ -568,6 +573,8 @@ def _engine(plan: _Plan, key: str | None = None) -> _Engine:
     with _ENGINES_LOCK:
         eng = _ENGINES.get(key)
         if eng is None:
+            while len(_ENGINES) >= MAX_ENGINES:  # the oldest first
+                _ENGINES.pop(next(iter(_ENGINES)))
             eng = _ENGINES[key] = _Engine(plan)
         return eng
 
@@ -588,7 +595,28 @@ def _remote_chunk(plan_bytes: bytes, key: str, par, start, end) -> dict:
 @dataclasses.dataclass
 class SweepResult:
     """The solved cases (see :func:`sweep`); :meth:`to_dataset` gives the
-    :class:`xarray.Dataset`."""
+    :class:`xarray.Dataset`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+    params : ndarray, shape (K, len(param_names))
+        Every case's parameter vector (kernel order, :attr:`param_names`).
+    start, end : ndarray, shape (K, a)
+        Start and end of every case's maneuver (components :attr:`components`).
+    axes : list of (kind, name)
+        The swept axes: ``("param", "m")``, ``("start", "z")``, ``("points", "maneuver")``.
+    grid_shape : tuple or None
+        Lengths of the axes for a grid (``grid=True``), the first slowest.
+    values : dict of str -> ndarray, shape (K, T)
+        The kept quantities; NaN for a failed case.
+    status, reason : ndarray of str, shape (K,)
+        One of :data:`STATUSES`, and the message of a failed case.
+    newton : ndarray of int, shape (K,)
+        Newton iterations of the method.
+    errors : dict of str -> ndarray, shape (K,)
+        ``max_t |NUM - REF|`` against the exact inverse (with ``errors=True``).
+    """
 
     problem: object
     method: str
@@ -703,9 +731,9 @@ def sweep(
     t = time_grid(problem.reference, dt, t_end)
     _check_reference_once(problem)  # model and reference checks, once
     axes = _axes(problem, params, maneuvers)
-    par, start, end, idx, sizes = _cases(problem, axes, grid)
+    par, start, end, _, sizes = _cases(problem, axes, grid)
     vary = any(kind != "param" for kind, _, _ in axes)
-    plan = _Plan(_portable(problem), method, t, None if keep is None else tuple(keep), bool(errors), vary)
+    plan = _Plan(problem, method, t, None if keep is None else tuple(keep), bool(errors), vary)
     K = par.shape[0]
     nw = max(1, int(workers or os.cpu_count() or 1))
     size = int(chunk or max(1, min(256, math.ceil(K / (4 * nw)))))
@@ -792,7 +820,7 @@ def _run_dask(plan, par, start, end, bounds, scheduler, nw, report) -> list:
     else:
         client = scheduler
     try:
-        blob = pickle.dumps(plan)
+        blob = pickle.dumps(dataclasses.replace(plan, problem=_portable(plan.problem)))
         key = plan.key()
         blob_f = client.scatter(blob, broadcast=True, hash=False)
         futs = [client.submit(_remote_chunk, blob_f, key, par[a:b], start[a:b], end[a:b], pure=False) for a, b in bounds]

@@ -47,7 +47,7 @@ def plot_sweep(ds, path, title: str | None = None):
         raise ValueError("the study keeps no control; sweep with keep including the controls")
     ok = np.asarray(ds["status"].values == "ok")
     axes = grid_axes(ds)
-    fig, grid = plt.subplots(len(controls), 2, figsize=(11, 2.9 * len(controls)), squeeze=False, gridspec_kw=dict(width_ratios=(1.35, 1)))
+    fig, grid = plt.subplots(len(controls), 2, figsize=(11, max(3.8, 2.9 * len(controls))), squeeze=False, gridspec_kw=dict(width_ratios=(1.35, 1)))
     t = ds["time"].values
     for row, c in zip(grid, controls):
         U = ds[c].values

@@ -53,7 +53,8 @@ def plot_sweep(ds, path, title: str | None = None):
         U = ds[c].values
         Uok = U[ok]
         ax = row[0]
-        peak = np.nanmax(np.abs(U), axis=1) if U.size else np.array([])
+        peak = np.full(U.shape[0], np.nan)
+        peak[ok] = np.max(np.abs(Uok), axis=1) if Uok.size else np.nan
         if Uok.shape[0]:
             lo, hi, med = np.nanmin(Uok, axis=0), np.nanmax(Uok, axis=0), np.nanmedian(Uok, axis=0)
             ax.fill_between(t, lo, hi, color="C0", alpha=0.25, linewidth=0, label=f"envelope of {Uok.shape[0]} cases")

@@ -103,7 +103,10 @@ def measure(n: int = 100, cluster: bool = True, out=print) -> dict:
     label = min(per_case, key=per_case.get)
     vs_loop = per_case[label] * K / t_sweep
     out(f"  best loop ({label}) on all {K} cases: {per_case[label] * K:.0f} s extrapolated; the sweep is {vs_loop:.1f}x faster")
-    out(f"  targets: <= 15 s {'met' if t_sweep <= 15 else 'MISSED'}, >= 20x {'met' if vs_loop >= 20 else 'MISSED'}")
+    if K == 10_000:
+        out(f"  targets: <= 15 s {'met' if t_sweep <= 15 else 'MISSED'}, >= 20x {'met' if vs_loop >= 20 else 'MISSED'}")
+    else:
+        out("  (the targets, <= 15 s and >= 20x, are for the 100 x 100 grid)")
     result = dict(cases_per_s=cps, vs_loop=vs_loop, t_sweep=t_sweep)
 
     if cluster:

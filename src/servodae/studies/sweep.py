@@ -826,9 +826,9 @@ def _run_dask(plan, par, start, end, bounds, scheduler, nw, report) -> list:
         futs = [client.submit(_remote_chunk, blob_f, key, par[a:b], start[a:b], end[a:b], pure=False) for a, b in bounds]
         index = {f.key: i for i, f in enumerate(futs)}
         parts = [None] * len(bounds)
-        for fut in dask_completed(futs):
+        for fut, part in dask_completed(futs, with_results=True):  # gathered in batches
             i = index[fut.key]
-            parts[i] = fut.result()
+            parts[i] = part
             report(bounds[i][1] - bounds[i][0])
         return parts
     finally:

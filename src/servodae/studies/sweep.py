@@ -854,7 +854,10 @@ def to_dataset(res: SweepResult):
     every quantity by name with its unit, the swept parameters and the
     maneuvers' start and end points as coordinates of ``case``, per case
     ``status``, ``reason``, ``newton`` and ``err_<name>``."""
-    import xarray as xr
+    try:
+        import xarray as xr
+    except ImportError:
+        raise ModelError("the Dataset of a sweep needs xarray: pip install 'servodae[data]'") from None
 
     p = res.problem
     coords = {"time": ("time", res.t, {"units": "s"}), "case": ("case", np.arange(res.status.size))}

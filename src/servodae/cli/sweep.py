@@ -88,7 +88,7 @@ def add_sweep_parser(sub, cli) -> None:
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=A:B:N", help="sweep parameter NAME over N values from A to B (or one value); repeat for a grid")
     p.add_argument("--from", dest="start", type=_point_grid, metavar="X0,..", help="start of the load's maneuver, per component a number or a range, e.g. 5,0,-6:-3:8")
     p.add_argument("--to", dest="end", type=_point_grid, metavar="XF,..", help="end of the maneuver, the same way")
-    p.add_argument("--method", default="be-redundant", metavar="M", help="solution method, as for 'servodae solve' (default: be-redundant)")
+    p.add_argument("--method", default=None, metavar="M", help="solution method, as for 'servodae solve' (default: be-redundant for a crane, be-minimal for a servo problem)")
     p.add_argument("--dt", type=cli._positive_float("--dt"), default=0.1, metavar="DT", help="step size in s (default: 0.1)")
     p.add_argument("--keep", metavar="NAMES", help="comma-separated quantities to store (default: all)")
     p.add_argument("--no-errors", action="store_true", help="do not solve the exact inverse per case (half the work; no err_* figures)")
@@ -115,9 +115,12 @@ def _maneuvers(problem, start, end, option_names=("--from", "--to")):
 def cmd_sweep(args, cli) -> int:
     import numpy as np
 
-    from ..solving import METHOD_SPECS
+    from ..solving import METHOD_SPECS, default_method
     from ..studies.sweep import estimate, sweep, write_dataset
 
+    problem = cli.load_model(args.model)
+    if args.method is None:
+        args.method = default_method(problem)
     if args.method not in METHOD_SPECS:
         raise cli.UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
     if args.workers is not None and args.workers < 1:
@@ -131,7 +134,6 @@ def cmd_sweep(args, cli) -> int:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise cli.UserError(f"--param {twice[0]} is given twice; give each parameter once")
-    problem = cli.load_model(args.model)
     if problem.reference is None:
         raise cli.UserError(f"model {args.model} has no reference trajectory; give problem() a reference=... (e.g. servodae.rest_to_rest)")
     params = dict(args.param)

@@ -53,7 +53,7 @@ from ..formulations import formulation
 from ..integrators import BlockSolve, IntegrationFailure, RunStats, get_integrator
 from ..problems import CraneProblem
 from ..reference import FlatReference, exact_reference
-from ..solving import METHOD_SPECS, _check_reference_once, time_grid
+from ..solving import METHOD_SPECS, _check_reference_once, default_method, time_grid
 from ..symbolic import matrix_function
 from ..symbolic.jets import base_of
 
@@ -656,7 +656,7 @@ def estimate(problem, method: str, dt: float, ncases: int, keep=None, t_end=None
 
 def sweep(
     problem,
-    method: str = "be-redundant",
+    method: str | None = None,
     dt: float = 0.1,
     params: Mapping | None = None,
     maneuvers: Mapping | None = None,
@@ -678,8 +678,10 @@ def sweep(
         Differentially flat, with a reference; for a sweep over maneuvers a
         straight-line :func:`~servodae.rest_to_rest` reference (its profile
         is kept, the start and end points vary).
-    method : str
-        A key of :data:`servodae.METHOD_SPECS`.
+    method : str, optional
+        A key of :data:`servodae.METHOD_SPECS`; default as for
+        :func:`~servodae.solve` (be-redundant for a crane, be-minimal for a
+        servo problem).
     dt : float
         Step size.
     params : mapping, optional
@@ -726,6 +728,8 @@ def sweep(
     >>> res.status.tolist(), res.values["M_w"].shape
     (['ok', 'ok', 'ok', 'ok'], (4, 31))
     """
+    if method is None:
+        method = default_method(problem)
     if method not in METHOD_SPECS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
     t = time_grid(problem.reference, dt, t_end)

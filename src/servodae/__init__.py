@@ -83,6 +83,7 @@ from .solving import METHOD_SPECS, MethodSpec, RoundoffWarning, default_method, 
 from .analysis import Assumption1Report, Realization, analyze, check_assumption1, check_feasibility, differentiation_index, realization
 from .verification import Verification, control_errors, verify
 from .studies import compare_projection
+from .studies.sweep import sweep
 
 from . import models
 
@@ -165,5 +166,6 @@ __all__ = [
     "verify",
     "Verification",
     "compare_projection",
+    "sweep",
     "models",
 ]

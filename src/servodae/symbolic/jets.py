@@ -81,7 +81,7 @@ def diff_t(expr, time_dependent: Iterable[sp.Symbol]):
     free = sorted((s for s in expr.free_symbols if base_of(s) in bases), key=str)
     if not free:
         return sp.S.Zero
-    if _se is not None and _se_safe(expr):
+    if _symengine() is not None and _se_safe(expr):
         return _diff_t_se(expr, free)
     out = sp.S.Zero
     for s in free:
@@ -97,10 +97,20 @@ def diff_t(expr, time_dependent: Iterable[sp.Symbol]):
 # what it saves.  SymEngine knows no assumptions: symbols are matched back
 # by name.  Without SymEngine, or for functions outside the elementary ones
 # below, SymPy differentiates.
-try:  # pragma: no cover - the import is environment-dependent
-    import symengine as _se
-except ImportError:  # pragma: no cover
-    _se = None
+_se = False  # imported on first use (0.15 s): not on the path of a cached solve
+
+
+def _symengine():
+    global _se
+    if _se is False:
+        try:
+            import symengine
+
+            _se = symengine
+        except ImportError:  # pragma: no cover - the import is environment-dependent
+            _se = None
+    return _se
+
 
 _SE_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.exp, sp.log)
 

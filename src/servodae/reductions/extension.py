@@ -12,16 +12,16 @@ One mechanism, :func:`extend`, does every minimal extension of the paper
 
 The crane reductions are this mechanism applied to the right constraints:
 
-=====================  ===============================  =================
-reduction              constraints extended             result
-=====================  ===============================  =================
-:func:`index5_form`    --                               (2a)-(2c), index 5
-:func:`extended_form`  servo constraints (2c)           (4a)-(4e), index 3
-:func:`redundant_form` (4) with x eliminated            (25a)-(25c), index 3
-:func:`hessenberg_form` (2) with lambda eliminated      (12a)-(12b), index 3
-:func:`flat_form`      hidden constraints (12b)         (13a)-(13d), index 1
-:func:`minimal_form`   servo constraints (23b)          (21a)-(21e), index 3
-=====================  ===============================  =================
+=======================  ==========================  ====================
+reduction                constraints extended        result
+=======================  ==========================  ====================
+:func:`index5_form`      --                          (2a)-(2c), index 5
+:func:`extended_form`    servo constraints (2c)      (4a)-(4e), index 3
+:func:`redundant_form`   (4) with x eliminated       (25a)-(25c), index 3
+:func:`hessenberg_form`  (2) with lambda eliminated  (12a)-(12b), index 3
+:func:`flat_form`        hidden constraints (12b)    (13a)-(13d), index 1
+:func:`minimal_form`     servo constraints (23b)     (21a)-(21e), index 3
+=======================  ==========================  ====================
 """
 
 from __future__ import annotations

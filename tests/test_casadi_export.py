@@ -177,3 +177,22 @@ def test_untranslatable_function_is_refused():
         sc.to_sx([sp.gamma(x)], {x: ca.SX.sym("x")})
     with pytest.raises(servodae.ModelError, match="has no value"):
         sc.to_sx([x + 1], {})
+
+
+def test_readme_casadi_example_runs(tmp_path, planar):
+    """The README's CasADi example prints the exact controls at t = 1 s."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "servodae.casadi" in b)
+    res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    names, values = res.stdout.split("]", 1)
+    assert names == "['F_t', 'M_w'"
+    printed = np.array(values.strip(" []\n").split(), dtype=float)
+    sol = servodae.solve(planar, "flat", dt=0.5)
+    k = int(np.argmin(np.abs(sol.t - 1.0)))
+    np.testing.assert_allclose(printed, [sol["F_t"][k], sol["M_w"][k]], rtol=1e-6)

@@ -23,11 +23,12 @@ servodae's exact inverse.  The optimised path and the bisection's are then
 checked by servodae's flat solution on a fine grid (independently of
 CasADi): both keep every bound at every point.
 
-    python examples/ocp_planar.py
+    python examples/ocp_planar.py [--plot FILE.png]
 """
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,7 +159,48 @@ def optimal(crane, T0: float, K: int = 4, N: int = 100):
     return float(sol.value(T)), np.atleast_2d(sol.value(c)).reshape(2, K)
 
 
-def main() -> None:
+def plot(crane, ref: Check, T: float, c: np.ndarray, out) -> None:
+    """The controls and the cable force of both maneuvers against their bounds, written atomically to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from servodae.io import atomic_path
+
+    runs = [
+        ("seed's profile (29), bisection", rest_to_rest(START, END, 0.0, ref.duration), "0.35", "--"),
+        ("optimised flat output", path(T, c), "C3", "-"),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), layout="constrained")
+    for label, traj, color, style in runs:
+        dur = traj.tf - traj.t0
+        sol = servodae.solve(crane.with_reference(traj), "flat", dt=dur / 1000)
+        lab = f"{label}, T = {dur:.3f} s"
+        axes[0].plot(sol.t, sol["F_t"], style, color=color, label=lab)
+        axes[1].plot(sol.t, sol["M_w"], style, color=color, label=lab)
+        axes[2].plot(sol.t, sol["lambda"] * sol["l"], style, color=color, label=lab)
+    for ax, bound in ((axes[0], F_MAX), (axes[1], M_MAX)):
+        ax.axhline(bound, color="k", linewidth=0.8, linestyle=":")
+        ax.axhline(-bound, color="k", linewidth=0.8, linestyle=":")
+    axes[2].axhline(0.0, color="k", linewidth=0.8, linestyle=":")
+    for ax, name in zip(axes, ["trolley force F_t [N]", "winch torque M_w [N m]", "cable force lambda*l [N m]"]):
+        ax.set_xlabel("t [s]")
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
+    fig.suptitle("Planar crane, rest to rest from (0, -4) to (5, -1) m: bounds dotted", fontsize=10)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description="Shortest rest-to-rest maneuver of the planar crane (CasADi Opti + IPOPT)")
+    parser.add_argument("--plot", metavar="FILE.png", help="write the controls of both maneuvers to FILE.png")
+    args = parser.parse_args(argv)
     crane = servodae.models.planar()
     ref = bisection(crane)
     print(f"seed's profile (29), bisection: T = {ref.duration:.4f} s  (max |F_t| = {ref.F_t:.1f} N, "
@@ -169,6 +211,9 @@ def main() -> None:
           f"max |M_w| = {opt.M_w:.1f} N m, min lambda*l = {opt.cable:.1f} N m)")
     print(f"bounds: |F_t| <= {F_MAX:g} N, |M_w| <= {M_MAX:g} N m, lambda*l > 0; "
           f"{100 * (1 - T / ref.duration):.1f} % shorter")
+    if args.plot:
+        plot(crane, ref, T, c, args.plot)
+        print(f"wrote {args.plot}")
 
 
 if __name__ == "__main__":

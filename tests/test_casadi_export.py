@@ -196,3 +196,19 @@ def test_readme_casadi_example_runs(tmp_path, planar):
     sol = servodae.solve(planar, "flat", dt=0.5)
     k = int(np.argmin(np.abs(sol.t - 1.0)))
     np.testing.assert_allclose(printed, [sol["F_t"][k], sol["M_w"][k]], rtol=1e-6)
+
+
+def test_position_level_without_closed_form_is_refused():
+    """Two masses whose output is x2 + x2^5: no closed-form inverse, a clear
+    error naming the remedy (not a hang, not a wrong branch); the residual
+    of the index-3 round still exports."""
+    x1, x2, F = symbol("x1"), symbol("x2"), symbol("F")
+    prob = servodae.ServoProblem.from_energies(
+        [x1, x2], (derivative(x1) ** 2 + derivative(x2) ** 2) / 2, (x2 - x1) ** 2 / 2,
+        outputs=[x2 + x2**5], controls=[F], generalized_forces=[F, 0],
+        reference=servodae.rest_to_rest(0.0, 1.0, 0.0, 1.0), initial_guess={"x1": 0.0, "x2": 0.0}, name="quintic",
+    )
+    with pytest.raises(servodae.ModelError, match="rootfinder"):
+        sc.export(prob, "flat")
+    ex = sc.export(prob, "minimal")
+    assert ex.inverse is None and len(ex.equation_names) == len(ex.y_names)

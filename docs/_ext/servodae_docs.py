@@ -6,6 +6,9 @@
   and unknowns: the docs show what the code computes, not a retyped copy.
 * ``.. servodae-methods::`` -- the table of method names
   (:data:`servodae.METHOD_SPECS`).
+* ``.. servodae-figure:: NAME`` -- a figure generated at build time into
+  ``_generated/NAME`` (``examples/ocp_planar.py --plot``), with the
+  directive's content as caption.
 * ``.. servodae-gallery::`` -- the figures of ``servodae reproduce --quick``
   with the report's captions; the report is generated once per build into
   ``_generated/report`` under the documentation's source folder.
@@ -125,6 +128,35 @@ def build_report(app) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     index, seconds = reproduce(out, quick=True, progress=False)
     logger.info(f"servodae reproduce --quick for the gallery: {seconds:.1f} s")
+    # the time-optimal maneuver of the CasADi tutorial
+    import contextlib
+    import io
+    import runpy
+
+    example = Path(app.srcdir).parent / "examples" / "ocp_planar.py"
+    with contextlib.redirect_stdout(io.StringIO()):
+        runpy.run_path(str(example))["main"](["--plot", str(out.parent / "ocp_planar.png")])
+
+
+class FigureDirective(Directive):
+    required_arguments = 1
+    has_content = True
+
+    def run(self):
+        env = self.state.document.settings.env
+        if env.app.builder.name != "html":
+            return []
+        rel = Path(GENERATED) / self.arguments[0]
+        env.note_dependency(str(Path(env.srcdir) / rel))
+        fig = nodes.figure()
+        fig += nodes.image(uri="/" + rel.as_posix(), alt=self.arguments[0], candidates={"*": rel.as_posix()})
+        cap = nodes.caption()
+        self.state.nested_parse(self.content, self.content_offset, cap)
+        # a caption holds inline text: take the paragraph's children
+        para = cap.children[0] if cap.children else None
+        cap.children = list(para.children) if isinstance(para, nodes.paragraph) else cap.children
+        fig += cap
+        return [fig]
 
 
 class GalleryDirective(Directive):
@@ -197,5 +229,6 @@ def setup(app):
     app.add_directive("servodae-form", FormDirective)
     app.add_directive("servodae-methods", MethodsDirective)
     app.add_directive("servodae-gallery", GalleryDirective)
+    app.add_directive("servodae-figure", FigureDirective)
     app.connect("builder-inited", build_report)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}

@@ -60,7 +60,12 @@ from .problems import ServoProblem
 from .reductions import get_reduction
 from .symbolic import DAE, derivative, symbol
 
-__all__ = ["CasadiExport", "export", "to_sx"]
+__all__ = ["CasadiExport", "export", "to_sx", "CLOSED_FORM_OPS"]
+
+#: Largest position level (SymPy operation count) whose closed-form solution
+#: is attempted: the planar and rotary cranes' have a few tens, the
+#: double-pendulum crane's thousands, which would keep SymPy busy for hours.
+CLOSED_FORM_OPS = 400
 
 
 def _casadi():
@@ -251,8 +256,9 @@ def export(problem, form: str | DAE = "flat") -> CasadiExport:
     ------
     ModelError
         When the problem lacks what the form needs, or the position level of
-        the flat form has no closed-form solution (then use ``residual`` with
-        a CasADi ``rootfinder``).
+        the flat form has no closed-form solution, or is larger than
+        :data:`CLOSED_FORM_OPS` (then use ``residual`` with a CasADi
+        ``rootfinder``).
 
     Examples
     --------
@@ -374,17 +380,22 @@ def _closed_form(problem, dae: DAE, eqs: list, unknowns: list) -> list:
             unk.append(s)
     system = [e.xreplace(rep) for e in eqs] + circle
     remedy = "use the exported residual with a CasADi rootfinder instead"
-    if not all(sp.sympify(e).is_polynomial(*unk) for e in system):
+    size = sum(sp.count_ops(e) for e in system)
+    if size > CLOSED_FORM_OPS:
         raise ModelError(
-            f"{dae.name}: the position level in {[s.name for s in unknowns]} is not polynomial (after cos/sin of angles), so it has no closed form here; {remedy}"
+            f"{dae.name}: the position level in {[s.name for s in unknowns]} is too large for a closed-form "
+            f"solution ({size} operations, more than {CLOSED_FORM_OPS}); {remedy}"
         )
-    candidates = sp.solve(system, unk, dict=True)
+    try:
+        candidates = sp.solve(system, unk, dict=True)
+    except NotImplementedError:
+        candidates = []
     if not candidates:
         raise ModelError(f"{dae.name}: SymPy finds no closed-form solution of the position level for {[s.name for s in unknowns]}; {remedy}")
     sols = []
     for c in candidates:
-        if any(v not in c for v in unk):
-            continue  # a family of solutions: not a locally unique inverse
+        if any(v not in c for v in unk) or any(c[v].has(sp.RootOf) for v in unk):
+            continue  # a family of solutions, or roots of a polynomial without a formula
         row = []
         for s in unknowns:
             if s in angles:
@@ -393,6 +404,11 @@ def _closed_form(problem, dae: DAE, eqs: list, unknowns: list) -> list:
             else:
                 row.append(c[s])
         sols.append(row)
+    if not sols:
+        raise ModelError(
+            f"{dae.name}: the position level in {[s.name for s in unknowns]} has no closed-form solution "
+            f"(SymPy gives only roots without a formula); {remedy}"
+        )
     # servodae's exact inverse starts Newton from the initial guess at t0: take that branch
     point = {s: v for s, v in zip(problem.param_symbols, problem.param_values())}
     if problem.reference is None:

@@ -13,7 +13,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "_ext"))
 
-import servodae  # noqa: E402
+import servodae
 
 project = "servodae"
 author = "servodae authors"

@@ -15,11 +15,11 @@ import sympy as sp
 
 ca = pytest.importorskip("casadi", reason="CasADi is not installed (pip install 'servodae[casadi]')")
 
-import servodae  # noqa: E402
-import servodae.casadi as sc  # noqa: E402
-from servodae import DAE, Equation, derivative, symbol  # noqa: E402
-from servodae.models.chain import chain  # noqa: E402
-from servodae.reference import FlatReference  # noqa: E402
+import servodae
+import servodae.casadi as sc
+from servodae import DAE, Equation, derivative, symbol
+from servodae.models.chain import chain
+from servodae.reference import FlatReference
 
 
 def _y_yp(ex, state: dict):
@@ -187,7 +187,7 @@ def test_readme_casadi_example_runs(tmp_path, planar):
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "servodae.casadi" in b)
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.DOTALL) if "servodae.casadi" in b)
     res = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     names, values = res.stdout.split("]", 1)

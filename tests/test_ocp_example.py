@@ -17,8 +17,8 @@ ca = pytest.importorskip("casadi", reason="CasADi is not installed (pip install 
 if not ca.has_nlpsol("ipopt"):
     pytest.skip("this CasADi build has no IPOPT plug-in; the OCP example needs it", allow_module_level=True)
 
-import servodae  # noqa: E402
-from servodae.trajectories import rest_to_rest  # noqa: E402
+import servodae
+from servodae.trajectories import rest_to_rest
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ocp_planar.py"
 

@@ -24,8 +24,8 @@ from __future__ import annotations
 import html
 import inspect
 import re
-import sys
 import shutil
+import sys
 from pathlib import Path
 
 from docutils import nodes
@@ -45,6 +45,7 @@ def _tex(sym) -> str:
     r"""A symbol in the paper's notation: ``s_ddot`` as ``\ddot{s}``, ``x_hat``
     as ``\hat{x}``, the reference ``x_d`` and its derivatives as ``\dot{x}_{d}``."""
     import sympy as sp
+
     from servodae.symbolic import base_of, order_of
 
     k, name, accent = order_of(sym), base_of(sym).name, None
@@ -113,7 +114,7 @@ class MethodsDirective(Directive):
         return [container]
 
 
-_FIGURE = re.compile(r"<figure><img src='([^']+)' alt='([^']+)'><figcaption><b>([^<]*)</b>\s*(.*?)<br>", re.S)
+_FIGURE = re.compile(r"<figure><img src='([^']+)' alt='([^']+)'><figcaption><b>([^<]*)</b>\s*(.*?)<br>", re.DOTALL)
 
 
 def build_report(app) -> None:

@@ -60,7 +60,7 @@ from .problems import ServoProblem
 from .reductions import get_reduction
 from .symbolic import DAE, derivative, symbol
 
-__all__ = ["CasadiExport", "export", "to_sx", "CLOSED_FORM_OPS"]
+__all__ = ["CLOSED_FORM_OPS", "CasadiExport", "export", "to_sx"]
 
 #: Largest position level (SymPy operation count) whose closed-form solution
 #: is attempted: the planar and rotary cranes' have a few tens, the
@@ -239,8 +239,10 @@ def export(problem, form: str | DAE = "flat") -> CasadiExport:
     Parameters
     ----------
     problem : CraneProblem or ServoProblem or None
-        The problem (its parameter values go to :attr:`CasadiExport.params`);
-        ``None`` when ``form`` is a DAE that does not come from a problem.
+        The problem (its parameter values go to :attr:`CasadiExport.params`).
+        When ``form`` is a DAE, the DAE's own problem is used (``None`` for a
+        DAE that does not come from a problem; :attr:`CasadiExport.params`
+        are then zeros, to be replaced by the caller's values).
     form : str or DAE, optional
         A key of :data:`servodae.reductions.REDUCTIONS` (``"flat"``,
         ``"redundant"``, ``"minimal"``, ``"projection"``, ``"index5"``, ...)
@@ -278,7 +280,6 @@ def export(problem, form: str | DAE = "flat") -> CasadiExport:
         reduction = get_reduction(form)
         reduction.check(problem)
         dae = reduction.build(problem)
-    nq = len(dae.q)
     y_syms = list(dae.variables)
     qp = [symbol(f"{s.name}_prime") for s in dae.q]
     yp_syms = qp + list(dae.a_)

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 
 import servodae
-from servodae.errors import InfeasibleTrajectoryError
+from servodae.errors import AssumptionError, InfeasibleTrajectoryError
 from servodae.symbolic import base_of, order_of
 from servodae.trajectories import PiecewisePolynomial, rest_to_rest
 
@@ -91,11 +91,12 @@ class Check:
 
 
 def check(crane, trajectory, points: int = 2000) -> Check | None:
-    """servodae's flat solution along ``trajectory``; ``None`` if the cable would push."""
+    """servodae's flat solution along ``trajectory``; ``None`` if the cable would push
+    (the flat solution (13) then does not exist: Assumption 1 fails where ``g + z''`` changes sign)."""
     T = trajectory.tf - trajectory.t0
     try:
         sol = servodae.solve(crane.with_reference(trajectory), "flat", dt=T / points)
-    except InfeasibleTrajectoryError:
+    except (InfeasibleTrajectoryError, AssumptionError):
         return None
     return Check(T, float(np.max(np.abs(sol["F_t"]))), float(np.max(np.abs(sol["M_w"]))), float(np.min(sol["lambda"] * sol["l"])))
 

@@ -12,6 +12,7 @@ import sympy as sp
 from .errors import ConvergenceError, ModelError
 from .formulations import formulation
 from .integrators import BlockSolve
+from .integrators.base import check_status
 from .problems import CraneProblem, ServoProblem
 from .symbolic import derivative
 from .symbolic import matrix_function as _matrix_function
@@ -111,7 +112,7 @@ class FlatReference(_Reference):
             grid = np.union1d(np.concatenate([[lo], fine]), ts)
             idx = np.searchsorted(grid, ts)
         gam = self.form.jets(grid)
-        Y, _ = BlockSolve().integrate(self.form, grid, self._guess(), gam, what="flat reference (13a)-(13d)")
+        Y = self._continued(grid, gam, self._guess())
         if dense:
             return t, Y, gam
         Yt = np.empty((t.size, Y.shape[1]))
@@ -119,6 +120,133 @@ class FlatReference(_Reference):
         gt = np.empty((t.size, gam.shape[1]))
         gt[order] = gam[idx]
         return t, Yt, gt
+
+
+    # -- adaptive continuation ---------------------------------------------------------
+    def _continued(self, grid: np.ndarray, gam: np.ndarray, guess: np.ndarray) -> np.ndarray:
+        """The block solve along ``grid`` with sub-steps where the Newton
+        start was poor (:func:`_continuation`); raises what the block solve
+        raises where even the finest sub-steps fail."""
+        form = self.form
+        mod = form.kernels.module
+        what = "flat reference (13a)-(13d)"
+        if not mod.NBLK:  # Newton on the whole system: no block structure to continue
+            return BlockSolve().integrate(form, grid, guess, gam, what=what)[0]
+        Y = np.empty((grid.size, form.n))
+        info, finfo, st = np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros(3, dtype=np.int64)
+        BlockSolve()._blocks(form, grid, gam, guess, Y, info, finfo, st)
+        cols = np.unique(np.concatenate([mod.BLK_COLS[k] for k in range(mod.NBLK) if not mod.BLK_LINEAR[k]] or [np.arange(form.n)]))
+        cols = cols[cols >= 0]
+        if _first_poor(grid, Y, info, cols)[0] is None:
+            return Y
+        Y, info, finfo, t_fail = _continuation(form, grid, gam, guess, cols, 0, [SUBSTEP_BUDGET], (Y, info, finfo))
+        info[1] = 0  # the failure's step, in the one-element grid below
+        check_status(form, info, finfo, np.array([t_fail]), what)
+        return Y
+
+
+#: A continuation step counts as poorly started when the unknowns of the
+#: nonlinear blocks (e.g. ``p`` of (13b)) differ from the extrapolation of
+#: the two previous points, which is Newton's start, by more than this
+#: fraction of ``1 + |y|``: a jump to another solution branch (the mirror
+#: branch ``l -> -l`` moves ``l`` by ``2|l|``) rather than the motion of a
+#: smooth branch between grid points.
+POOR_START = 0.1
+
+#: Sub-steps that replace a poorly started step, the number of times a
+#: sub-step may be divided again (the finest is ``h / SUBSTEPS**SUBSTEP_LEVELS``),
+#: and the most steps replaced in one solve.  Sub-steps are divided again only
+#: while they improve the start (by 4 at least: a smooth branch gains 64);
+#: a poor start that they do not improve is a kink or a singularity of the
+#: solution, not a branch jump.
+SUBSTEPS = 8
+SUBSTEP_LEVELS = 4
+SUBSTEP_BUDGET = 32
+
+#: After sub-steps, the solve is repeated on this many following points; if
+#: it then agrees with the first pass, the rest of the first pass is kept.
+_REJOIN = 64
+
+
+def _first_poor(t: np.ndarray, Y: np.ndarray, info: np.ndarray, cols: np.ndarray, start: int = 1) -> tuple[int | None, float]:
+    """The first index ``n >= start`` whose Newton start was poor (see
+    :data:`POOR_START`), or where the block solve failed (``None`` if none),
+    and the relative deviation of Newton's start there (inf at a failure)."""
+    n_ok = Y.shape[0] if info[0] == 0 else int(info[1])
+    start = max(start, 1)
+    first, dev_first = (None, 0.0) if info[0] == 0 else (n_ok, np.inf)
+    if n_ok > start:
+        prev = Y[start - 1 : n_ok - 1, cols]
+        pred = prev.copy()
+        lo = max(start - 2, 0)
+        if n_ok - lo >= 3:
+            dt = np.diff(t[lo:n_ok])
+            w = dt[1:] / dt[:-1]
+            w[w > 2.0] = 0.0  # as the compiled loop does after a tiny gap
+            before = Y[lo : n_ok - 2, cols]
+            if start < 2:  # no extrapolation for the first step
+                w, before = np.r_[0.0, w], np.vstack([prev[:1], before])
+            pred += w[:, None] * (prev - before)
+        dev = (np.abs(Y[start:n_ok, cols] - pred) / (1.0 + np.abs(Y[start:n_ok, cols]))).max(axis=1)
+        poor = np.flatnonzero(~(dev <= POOR_START))
+        if poor.size:
+            first, dev_first = int(poor[0]) + start, float(dev[poor[0]])
+    return first, dev_first
+
+
+def _run(form, t, gam, guess):
+    """One pass of the compiled block solve; returns ``(Y, info, finfo)``."""
+    Y = np.empty((t.size, form.n))
+    info, finfo, st = np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros(3, dtype=np.int64)
+    form.kernels.module.block_run(t, gam, form.params, guess, BlockSolve.tol, BlockSolve.maxit, Y, info, finfo, st)
+    return Y, info, finfo
+
+
+def _continuation(form, t, gam, guess, cols, level, budget, first=None, parent=np.inf):
+    """Block solve along ``t`` from the Newton start ``guess``, with adaptive
+    sub-steps: a step whose start was poor (:func:`_first_poor`) is replaced
+    by :data:`SUBSTEPS` sub-steps (recursively), so that Newton follows one
+    solution branch as it would on a fine grid; the solve then continues
+    from the end of the sub-steps.  ``budget`` (a one-element list) counts
+    the replaced steps left; ``parent`` is the deviation of the step being
+    replaced.  A poor start that sub-steps do not improve is accepted (a
+    kink of the solution, e.g. where the reference's 5th derivative jumps);
+    a failure there is reported.
+
+    Returns ``(Y, info, finfo, t_fail)``: ``Y`` at ``t`` (valid up to a
+    failure), the status of the block solve and the time of a failure.
+    """
+    Y, info, finfo = _run(form, t, gam, guess) if first is None else first
+    start = 1
+    while True:
+        n, dev = _first_poor(t, Y, info, cols, start)
+        if n is None:
+            return Y, info, finfo, float("nan")
+        failed_here = info[0] != 0 and n == int(info[1])
+        improving = failed_here or dev < parent / 4
+        if n == 0 or level >= SUBSTEP_LEVELS or budget[0] <= 0 or not improving:
+            if failed_here:
+                return Y, info, finfo, float(t[n])
+            start = n + 1  # a kink the sub-steps do not smooth
+            continue
+        budget[0] -= 1
+        sub = np.linspace(t[n - 1], t[n], SUBSTEPS + 1)
+        Ys, info_s, finfo_s, t_fail = _continuation(form, sub, form.jets(sub), Y[n - 1], cols, level + 1, budget, parent=dev)
+        if info_s[0] != 0:
+            return Y, info_s, finfo_s, t_fail
+        # the rest from the end of the sub-steps: a window first, which
+        # usually rejoins the first pass (then its rest is kept)
+        end = min(t.size, n + _REJOIN)
+        Yr, info_r, finfo_r = _run(form, t[n:end], gam[n:end], Ys[-1])
+        old_ok = info[0] == 0 or int(info[1]) >= end
+        if end < t.size and info_r[0] == 0 and old_ok and np.allclose(Yr[-1], Y[end - 1], rtol=1e-9, atol=1e-12):
+            Y[n:end] = Yr
+        else:
+            Yr, info, finfo = _run(form, t[n:], gam[n:], Ys[-1])
+            Y = np.vstack([Y[:n], Yr])
+            if info[0] != 0:
+                info[1] += n
+        start = n + 1
 
 
 def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:

@@ -56,13 +56,14 @@ def test_free_fall_example_check():
     with pytest.raises(InfeasibleTrajectoryError) as err:
         check_feasibility(crane)
     msg = _one_line(err)
-    assert msg.startswith("cable force lambda*l would turn negative at t = 0.093 s: g + z''_d = -")
+    assert msg.startswith("cable force lambda*l would turn negative at t = 0.092851 s")  # the exact root
+    assert "g + z''_d = -" in msg
     assert "<= 0" in msg and "lower the load more slowly" in msg
 
 
 def test_reference_only_checks():
     """Without the flat solve: the slack cable is found, the rope length is not."""
-    with pytest.raises(InfeasibleTrajectoryError, match=r"^cable force lambda\*l would turn negative at t = 0.093 s"):
+    with pytest.raises(InfeasibleTrajectoryError, match=r"^cable force lambda\*l would turn negative at t = 0.092851 s"):
         check_feasibility(servodae.models.planar(start=(0, -1), end=(0, -9), tf=1), reference_only=True)
     assert check_feasibility(servodae.models.planar(start=(0, -1), end=(3, 1), tf=3), reference_only=True) is None
 
@@ -74,7 +75,7 @@ def test_free_fall_example_solve():
     msg = _one_line(err)
     assert "cable" in msg
     t = float(TIME.search(msg).group(1))
-    assert 0.08 < t < 0.11  # g + z''_d crosses zero at t = 0.0929 s
+    assert 0.08 < t < 0.11  # g + z''_d crosses zero at t = 0.092851 s
 
 
 @PROPERTY
@@ -96,10 +97,13 @@ def test_faster_than_free_fall_is_infeasible(x0, dx, near, tf, excess, lowering)
     msg = _one_line(err)
     assert msg.startswith("cable force lambda*l would turn negative at t = ")
     t = float(TIME.search(msg).group(1))
-    value = float(re.search(r"g \+ z''_d = ([-+0-9.e]+) <= 0", msg).group(1))
-    # the reported time is the first check time (spacing tf/2000) where the cable would push
-    assert value <= 0 and _g_plus_zdd(crane, t) == pytest.approx(value, abs=1e-3 * G)
-    assert _g_plus_zdd(crane, t - tf / 2000 - 1e-6) > 0 >= _g_plus_zdd(crane, t + 1e-6)
+    worst = re.search(r"g \+ z''_d = ([-+0-9.e]+) <= 0 at t = ([0-9.e+-]+) s", msg)
+    value, t_worst = float(worst.group(1)), float(worst.group(2))
+    # the reported time is the exact root of g + z''_d (to the 6 digits printed),
+    # the value its most negative one
+    assert value < 0 and _g_plus_zdd(crane, t_worst) == pytest.approx(value, rel=6e-3)
+    assert value == pytest.approx(min(_g_plus_zdd(crane, s) for s in np.linspace(0, tf, 4001)), rel=6e-3)
+    assert _g_plus_zdd(crane, t - 1e-5 * tf) > 0 >= _g_plus_zdd(crane, t + 1e-5 * tf)
     for method in ("flat", "be-redundant"):  # the solvers refuse it too, never a result
         with pytest.raises(InfeasibleTrajectoryError):
             servodae.solve(crane, method, dt=tf / 50)
@@ -118,7 +122,7 @@ def test_rotary_free_fall():
     msg = _one_line(err)
     assert msg.startswith("cable force lambda*l would turn negative at t = ")
     t = float(TIME.search(msg).group(1))
-    assert _g_plus_zdd(crane, t + 1e-6) <= 0 < _g_plus_zdd(crane, t - 1.5 / 2000 - 1e-6)
+    assert _g_plus_zdd(crane, t + 1e-5) <= 0 < _g_plus_zdd(crane, t - 1e-5)  # the exact root
 
 
 def test_negative_gravity():

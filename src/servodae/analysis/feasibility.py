@@ -20,7 +20,9 @@ clearest message:
    the cable cannot push) fails (:class:`~servodae.InfeasibleTrajectoryError`);
    otherwise Assumption 1 fails (:class:`~servodae.AssumptionError`).  No
    solve is needed, so the message can give the reference quantity:
-   ``cable force lambda*l would turn negative at t = 0.093 s: g + z''_d = -0.0389 <= 0 ...``;
+   ``cable force lambda*l would turn negative at t = 0.092851 s: g + z''_d = -65.2 <= 0 at t = 0.311018 s ...``
+   (decided exactly, from the roots of the factor on each piece of a
+   piecewise-polynomial reference, not at sample times);
 4. **the model's conditions** (:attr:`CraneProblem.conditions`, e.g. rope
    length ``l > 0`` and cable force ``lambda * l > 0``) along the flat
    solution (:class:`~servodae.InfeasibleTrajectoryError`).  Where Newton's
@@ -129,33 +131,181 @@ def _force_condition(crane: CraneProblem) -> Condition | None:
     return None
 
 
+# --- reference-only factors, decided exactly on piecewise polynomials ----------------
+
+#: A value of a factor within this fraction of its largest size on the
+#: maneuver counts as zero (the round-off of evaluating it).
+_ZERO = 1e-12
+
+_PARTS: dict = {}
+
+
+def _polynomial_parts(expr, jet_symbols) -> list[tuple[sp.Expr, int]] | None:
+    """Numerator and denominator of ``expr`` that depend on the reference jets,
+    each with its total degree in the jets; ``None`` if one is not a
+    polynomial in them (memoized: SymPy, once per expression)."""
+    key = (sp.srepr(expr), tuple(s.name for s in jet_symbols))
+    if key in _PARTS:
+        return _PARTS[key]
+    jets = set(jet_symbols)
+    parts: list | None = []
+    for part in sp.fraction(sp.together(expr)):
+        gens = sorted(part.free_symbols & jets, key=lambda s: s.name)
+        if not gens:
+            continue  # parameters only: a constant sign
+        try:
+            parts.append((part, sp.Poly(part, *gens).total_degree()))
+        except sp.PolynomialError:
+            parts = None
+            break
+    _PARTS[key] = parts
+    return parts
+
+
+def _chebyshev_matrix(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes ``x_j = cos(pi (j + 1/2) / n)`` (inside (-1, 1)) and the matrix
+    taking values there to the coefficients of the interpolating Chebyshev
+    series of degree ``n - 1`` (exact for polynomials of that degree)."""
+    j = np.arange(n)
+    x = np.cos(np.pi * (j + 0.5) / n)
+    C = (2.0 / n) * np.cos(np.pi * np.outer(j, j + 0.5) / n)
+    C[0] /= 2.0
+    return x, C
+
+
+def _sign_loss(crane: CraneProblem, part, degree: int, sign0: float, window: tuple[float, float] | None = None):
+    """Where the polynomial ``part`` of the reference jets loses the sign
+    ``sign0`` it has at t0, decided exactly on the pieces of a
+    piecewise-polynomial reference: on each piece ``part(gamma(t))`` is a
+    polynomial of degree at most ``degree * D`` (``D`` the reference's
+    degree), interpolated exactly at Chebyshev nodes; pieces whose Chebyshev
+    coefficients bound it away from zero are skipped, on the others it is
+    evaluated at the real roots of the series, the roots of its derivative
+    (the extremes), the ends and the points between them.
+
+    Returns ``None`` if the sign is kept, else ``(t_cross, t_worst, v_worst)``:
+    the first time it reaches zero and where it is farthest on the wrong side.
+    ``window = (a, b)`` restricts the decision to ``[a, b]`` (default ``[t0, tf]``).
+    """
+    from numpy.polynomial import chebyshev as cheb
+
+    ref = crane.reference
+    breaks = ref.breakpoints
+    if window is not None:
+        a, b = max(window[0], ref.t0), min(window[1], ref.tf)
+        if not b > a:
+            return None
+        breaks = np.unique(np.r_[a, breaks[(breaks > a) & (breaks < b)], b])
+    n = max(degree * ref.degree, 0) + 1
+    x, C = _chebyshev_matrix(n)
+    lo, hi = breaks[:-1], breaks[1:]
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    nodes = (mid[:, None] + half[:, None] * x[None, :]).ravel()
+    vals = _evaluate(crane, part, {}, crane.reference_jets(nodes)).reshape(lo.size, n)
+    coefs = vals @ C.T  # (pieces, n)
+    scale = max(float(np.abs(vals).max(initial=0.0)), float(np.abs(coefs).sum(axis=1).max(initial=0.0)))
+    tol = _ZERO * scale
+    margin = sign0 * coefs[:, 0] - np.abs(coefs[:, 1:]).sum(axis=1)
+    suspect = np.flatnonzero(~(margin > tol))
+    if not suspect.size:
+        return None
+    cand_t, cand_piece = [], []
+    for k in suspect:
+        c = np.trim_zeros(coefs[k], "b")
+        pts = [-1.0, 1.0]
+        for poly in (c, cheb.chebder(c) if c.size > 1 else c[:0]):
+            if poly.size > 1:
+                r = cheb.chebroots(poly)
+                r = r.real[(np.abs(r.imag) <= 1e-7) & (np.abs(r.real) <= 1.0 + 1e-9)]
+                pts.extend(np.clip(r, -1.0, 1.0).tolist())
+        pts = np.unique(pts)
+        pts = np.union1d(pts, (pts[1:] + pts[:-1]) / 2)
+        cand_t.append(mid[k] + half[k] * pts)
+        cand_piece.append(np.full(pts.size, k))
+    tc = np.concatenate(cand_t)
+    order = np.argsort(tc, kind="stable")
+    tc = np.clip(tc[order], breaks[0], breaks[-1])
+    vc = sign0 * _evaluate(crane, part, {}, crane.reference_jets(tc))
+    wrong = np.flatnonzero(~(vc > tol))
+    if not wrong.size:
+        return None
+    w = int(wrong[0])
+    t_cross = float(tc[w])
+    if w > 0 and vc[w] < -tol and vc[w - 1] > tol:  # the root between the last good and the first bad point
+        from scipy.optimize import brentq
+
+        def f(t):
+            return float(_evaluate(crane, part, {}, crane.reference_jets([t]))[0])
+
+        t_cross = brentq(f, float(tc[w - 1]), float(tc[w]), xtol=1e-14 * max(1.0, abs(ref.tf)))
+    worst = int(np.argmin(vc))
+    return t_cross, float(tc[worst]), float(sign0 * vc[worst])
+
+
+def _exact_sign_loss(crane: CraneProblem, expr, v0: float, window: tuple[float, float]):
+    """:func:`_sign_loss` of every part of ``expr``, or ``None`` where the
+    exact decision does not apply (no piecewise-polynomial reference, or a
+    factor not rational in the jets): then ``NotImplemented``."""
+    from ..trajectories import PiecewisePolynomial
+
+    if not isinstance(crane.reference, PiecewisePolynomial):
+        return NotImplemented
+    parts = _polynomial_parts(expr, crane.gamma_symbols)
+    if parts is None:
+        return NotImplemented
+    jets0 = crane.reference_jets([crane.reference.t0])
+    found = None
+    for part, degree in parts:
+        s0 = float(np.sign(_evaluate(crane, part, {}, jets0)[0]))
+        loss = _sign_loss(crane, part, degree, s0, window) if s0 != 0 else (crane.reference.t0,) * 2 + (0.0,)
+        if loss is not None and (found is None or loss[0] < found[0]):
+            found = loss
+    if found is None:
+        return None
+    t_cross, t_worst, _ = found
+    v = _evaluate(crane, expr, {}, crane.reference_jets([t_cross, t_worst]))
+    return t_cross, t_worst, float(v[1])
+
+
 def _check_reference_factors(crane: CraneProblem, t: np.ndarray, jets: np.ndarray) -> None:
-    """Reference-only factors of det H_bar must keep their sign at t0 (no solve needed)."""
+    """Reference-only factors of det H_bar must keep the sign they have at t0
+    (no solve needed): decided exactly on ``[t0, max t]`` for a
+    piecewise-polynomial reference (:func:`_sign_loss`), else at the check
+    times ``t``."""
     t0 = crane.reference.t0
     jets0 = crane.reference_jets([t0])
     for fac in det_factors(crane):
         if not fac.reference_only:
             continue
         v0 = float(_evaluate(crane, fac.expr, {}, jets0)[0])
+        rel = "<=" if v0 > 0 else ">="
         if v0 == 0.0:
-            t_bad, v_bad, rel = t0, 0.0, "="
+            t_bad = t_worst = t0
+            v_bad, rel = 0.0, "="
         else:
-            v = _evaluate(crane, fac.expr, {}, jets)
-            wrong = np.flatnonzero(~(np.sign(v) == np.sign(v0)))
-            if not wrong.size:
+            loss = _exact_sign_loss(crane, fac.expr, v0, (t0, float(t.max())))
+            if loss is NotImplemented:
+                v = _evaluate(crane, fac.expr, {}, jets)
+                wrong = np.flatnonzero(~(np.sign(v) == np.sign(v0)))
+                if not wrong.size:
+                    continue
+                t_bad = t_worst = float(t[wrong[0]])
+                v_bad = float(v[wrong[0]])
+            elif loss is None:
                 continue
-            t_bad, v_bad = float(t[wrong[0]]), float(v[wrong[0]])
-            rel = "<=" if v0 > 0 else ">="
+            else:
+                t_bad, t_worst, v_bad = loss
+        where = "" if t_worst == t_bad else f" at {_at(t_worst)}"
         cond = _force_condition(crane)
         if fac.component is not None and cond is not None:
             x = crane.x[fac.component].name
             raise InfeasibleTrajectoryError(
-                f"{cond.quantity} would turn negative at {_at(t_bad)}: {fac.text} = {v_bad:.3g} {rel} 0 "
+                f"{cond.quantity} would turn negative at {_at(t_bad)}: {fac.text} = {v_bad:.3g} {rel} 0{where} "
                 f"({fac.force_text} is the {x}-component of the force the cable exerts on the load, "
                 f"M2 gamma'' - f2, and a factor of det H_bar); {cond.remedy}"
             )
         raise AssumptionError(
-            f"Assumption 1 fails at {_at(t_bad)}: det H_bar (8) has the factor {fac.text} = {v_bad:.3g}, "
+            f"Assumption 1 fails at {_at(t_bad)}: det H_bar (8) has the factor {fac.text} = {v_bad:.3g}{where}, "
             f"which must keep the sign it has at t0 = {t0:g} s ({v0:.3g}); H_bar is singular where it vanishes "
             "and the flat solution (13) does not exist; change the reference trajectory"
         )
@@ -202,13 +352,50 @@ def _flat_along(crane: CraneProblem, t: np.ndarray, jets: np.ndarray) -> dict:
         raise ConvergenceError(f"flat reference (13a)-(13d): {type(err).__name__} ({err}) on [{t[0]:g}, {t[-1]:g}] s") from err
 
 
+#: Between two check times a condition ``c`` is bounded below by
+#: ``min(c_n, c_n+1) - BETWEEN_SAFETY * h^2/8 * max|c''|``, ``c''`` from the
+#: second differences at both ends; where that bound is not positive the
+#: interval is checked again at :data:`BETWEEN_POINTS` more times (at most
+#: :data:`BETWEEN_ROUNDS` times).
+BETWEEN_SAFETY = 4.0
+BETWEEN_POINTS = 16
+BETWEEN_ROUNDS = 3
+
+
+def _lower_bounds(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Lower bound of a C^2 function between consecutive samples ``v`` at
+    ``t`` (length ``len(t) - 1``), its curvature estimated from divided
+    differences (exact for a quadratic, with :data:`BETWEEN_SAFETY`)."""
+    h = np.diff(t)
+    if t.size < 3:
+        return np.minimum(v[:-1], v[1:])
+    slope = np.diff(v) / h
+    d2 = np.abs(np.diff(slope)) / ((h[:-1] + h[1:]) / 2)  # |c''| at the inner samples
+    curv = np.maximum(np.r_[d2[:1], d2], np.r_[d2, d2[-1:]])
+    return np.minimum(v[:-1], v[1:]) - BETWEEN_SAFETY * curv * h**2 / 8
+
+
 def _check_conditions(crane: CraneProblem, t: np.ndarray, jets: np.ndarray, vals: dict) -> None:
-    for c in crane.conditions:
-        v = _evaluate(crane, c.expr, vals, jets)
-        bad = np.flatnonzero(~(v > 0))
-        if bad.size:
-            k = int(bad[0])
-            raise InfeasibleTrajectoryError(f"{c.quantity} is not positive at {_at(t[k])}: {c.quantity} = {v[k]:.3g} <= 0; {c.remedy}")
+    """The model's conditions at every check time, and between them by
+    :func:`_lower_bounds`: where the bound is not positive, at more times."""
+    for _ in range(BETWEEN_ROUNDS + 1):
+        suspect = np.zeros(max(t.size - 1, 0), dtype=bool)
+        for c in crane.conditions:
+            v = _evaluate(crane, c.expr, vals, jets)
+            bad = np.flatnonzero(~(v > 0))
+            if bad.size:
+                k = int(bad[0])
+                raise InfeasibleTrajectoryError(f"{c.quantity} is not positive at {_at(t[k])}: {c.quantity} = {v[k]:.3g} <= 0; {c.remedy}")
+            if t.size > 1:
+                suspect |= ~(_lower_bounds(t, v) > 0)
+        if not suspect.any():
+            return
+        k = np.flatnonzero(suspect)
+        frac = np.arange(1, BETWEEN_POINTS + 1) / (BETWEEN_POINTS + 1)
+        extra = (t[k, None] + (t[k + 1] - t[k])[:, None] * frac[None, :]).ravel()
+        t = np.union1d(t, extra)
+        jets = crane.reference_jets(t)
+        vals = _flat_along(crane, t, jets)
 
 
 def _raise_assumption1(crane: CraneProblem, rep: Assumption1Report, vals: dict) -> None:
@@ -239,7 +426,10 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = CO
         With a reference trajectory.
     times : array_like, shape (T,), optional
         Where to check; default 2001 uniform times on ``[t0, tf]`` plus the
-        breakpoints of the reference.
+        breakpoints of the reference.  The model's conditions are checked at
+        these times and between them by a bound (more times where it does not
+        hold); the reference-only factors of a piecewise-polynomial
+        reference are decided exactly on ``[t0, max(times)]``.
     cond_limit : float, optional
         Largest acceptable condition number of ``H_bar`` (8) and ``P_bar``
         (9), and the inverse rank tolerance of ``G2``, ``P2``, ``H_bar``
@@ -281,7 +471,7 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = CO
     >>> check_feasibility(servodae.models.planar(start=(0, -1), end=(0, -9), tf=1))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    servodae.errors.InfeasibleTrajectoryError: cable force lambda*l would turn negative at t = 0.093 s: g + z''_d = ...
+    servodae.errors.InfeasibleTrajectoryError: cable force lambda*l would turn negative at t = 0.092851 s: g + z''_d = -65.2 <= 0 at t = 0.311018 s ...
     """
     if not isinstance(crane, CraneProblem):
         raise ModelError(f"check_feasibility needs a CraneProblem, got {type(crane).__name__}")

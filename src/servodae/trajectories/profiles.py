@@ -62,7 +62,7 @@ def _smoothstep_coefficients(k: int) -> tuple[int, ...]:
 _Phase = tuple[Sequence[Fraction], Fraction, Fraction, float, float, int]
 
 
-def _taylor_at(poly: Sequence[Fraction], origin: Fraction, scale: Fraction, at: float) -> list[float]:
+def _taylor_at(poly: Sequence[Fraction], origin: Fraction, scale: Fraction, at: float, complement: bool = False) -> list[float]:
     """Coefficients of ``t -> poly((t - origin)/scale)`` in powers of ``t - at``,
     exact and then correctly rounded.
 
@@ -81,6 +81,8 @@ def _taylor_at(poly: Sequence[Fraction], origin: Fraction, scale: Fraction, at: 
     for i in range(n):
         for j in range(n - 1, i - 1, -1):
             q[j] += big_n * q[j + 1]
+    if complement:  # the coefficients of 1 - poly, rounded once
+        q = [common * big_d**n - q[0]] + [-c for c in q[1:]]
     num, den = scale.numerator, scale.denominator
     return [q[p] * den**p / (common * big_d ** (n - p) * num**p) for p in range(n + 1)]
 
@@ -91,11 +93,13 @@ def _exact_profile(phases: Sequence[_Phase]) -> PiecewisePolynomial:
     round-off, whatever t0 and the rounding of the breakpoints)."""
     breaks: list[float] = []
     rows: list[list[float]] = []
+    complements: list[list[float]] = []
     for poly, origin, scale, start, end, pieces in phases:
         for b in _chebyshev_cuts(start, end, pieces).tolist():
             if not breaks or b > breaks[-1]:
                 try:
                     rows.append(_taylor_at(poly, origin, scale, b))
+                    complements.append(_taylor_at(poly, origin, scale, b, complement=True))
                 except OverflowError:
                     raise ParameterError(
                         f"a maneuver of {float(end - start):g} s is too short (or long) for the "
@@ -106,7 +110,10 @@ def _exact_profile(phases: Sequence[_Phase]) -> PiecewisePolynomial:
     breaks.append(phases[-1][4])
     degree = max(len(r) for r in rows)
     coefs = np.array([r + [0.0] * (degree - len(r)) for r in rows])
-    return PiecewisePolynomial(breaks, coefs[:, None, :], exact=True)
+    path = PiecewisePolynomial(breaks, coefs[:, None, :], exact=True)
+    # 1 - s, each coefficient exactly rounded: rest_to_rest uses it near the end
+    path._complement = np.array([r + [0.0] * (degree - len(r)) for r in complements])[:, None, :]
+    return path
 
 
 def _check_pieces(pieces: int) -> int:
@@ -376,6 +383,16 @@ def rest_to_rest(
         s = poly9_profile(t0, tf)
     else:
         s = smoothstep_profile(rest_order, t0, tf)
-    coefs = s.coefficients * (gf - g0)[None, :, None]
-    coefs[:, :, 0] += g0
+    # gamma = g0 + (gf - g0) s where s < 1/2 at the start of a piece, else
+    # gf - (gf - g0) (1 - s): each piece relative to its nearer end, so that
+    # near the end gamma - gf is not the round-off of 1 - s times |gf - g0|
+    # (the coefficients of 1 - s are rounded exactly, as those of s).  Else a path ending at 0
+    # differs from 0 by that round-off on its last pieces, far above their
+    # own terms, which measure as a jump (rest_order=12 from 1 to 0 was
+    # "discontinuous").
+    coefs = s.coefficients
+    late = coefs[:, 0, 0] >= 0.5
+    coefs[late] = -s._complement[late]
+    coefs = coefs * (gf - g0)[None, :, None]
+    coefs[:, :, 0] += np.where(late[:, None], gf[None, :], g0[None, :])
     return PiecewisePolynomial(s.breakpoints, coefs, exact=True)

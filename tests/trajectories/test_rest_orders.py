@@ -298,7 +298,7 @@ def test_jets_of_any_order_from_every_trajectory_class():
             # compiled kernel and numpy Horner agree (STYLE.md 7)
             np.testing.assert_allclose(jets, ev.reshape((order + 1) * path.dim, -1).T, rtol=1e-13, atol=1e-13 * np.abs(ev).max())
             assert np.all(ev[path.degree + 1 :] == 0.0), name
-    assert paths["waypoints"].rest_start >= 8 and paths["samples"].smoothness == 8
+    assert paths["waypoints"].rest_start >= 8 and paths["samples"].smoothness >= 8
 
 
 @pytest.mark.parametrize("order", [-1, 2.5, True])
@@ -344,12 +344,12 @@ def test_require_at_rest_names_the_end_and_the_first_derivative_that_moves():
 
 
 def test_sampled_paths_do_not_claim_more_than_their_spline_degree():
-    """A spline of degree m+1 through dense smooth samples has tiny jumps of its
-    (m+1)-th derivative, below the tolerance; the knots, not the measurement, decide."""
+    """A spline of degree m+3 fitted to dense smooth samples has tiny jumps of its
+    (m+3)-th derivative, below the tolerance; the knots, not the measurement, decide."""
     t = np.linspace(0.0, 3.0, 401)
     path = from_samples(t, np.sin(t), order_needed=4)
-    assert path.smoothness == 4
-    with pytest.raises(TrajectorySmoothnessError, match=r"only C\^4 \(its 5th derivative jumps at t = .* order 8"):
+    assert path.degree == 7 and path.smoothness == 6
+    with pytest.raises(TrajectorySmoothnessError, match=r"only C\^6 \(its 7th derivative jumps at t = .* order 8"):
         path.require(8, "a 4-mass chain")
     assert waypoint_path([0.0, 1.0, 2.0], [0.0, 1.0, 0.0], continuity=6).smoothness == 12
 

@@ -194,12 +194,14 @@ def test_from_samples_accepts_dense_smooth_samples_with_accurate_derivatives():
         [[2**j * np.sin(2 * tt + j * np.pi / 2), np.cos(tt + j * np.pi / 2)] for j in range(5)]
     )
     d = gamma.evaluate(tt, order=4)
-    # Acceptance means an estimated error <= rtol/3 of each derivative's peak (rtol = 1e-2);
-    # assert the true error is below rtol times the peak, a factor 3 margin on the estimate.
+    # Acceptance means a stated bound <= rtol of each derivative's peak (rtol = 1e-2);
+    # the true error is below the bound, hence below rtol times the peak.
     for j in range(5):
-        assert np.abs(d[j, :2] - exact[j]).max() <= 1e-2 * np.abs(exact[j]).max(), j
+        true = np.abs(d[j, :2] - exact[j]).max(axis=1)
+        assert np.all(true <= gamma.error_bound[j, :2]), j
+        assert np.all(gamma.error_bound[j, :2] <= 1e-2 * np.abs(exact[j]).max(axis=1) * 1.01), j
     np.testing.assert_allclose(d[1:, 2], 0.0, atol=1e-6)
-    assert gamma.smoothness == 4
+    assert gamma.smoothness == 6  # degree m + 3 = 7 with simple knots
 
 
 def _refusal_time(error: TrajectorySmoothnessError) -> float:
@@ -219,26 +221,26 @@ def test_from_samples_refuses_coarse_noisy_and_kinked_samples():
     with pytest.raises(TrajectorySmoothnessError, match="order 4") as info:
         from_samples(t, kink)
     assert abs(_refusal_time(info.value) - 1.0123) < 0.02
-    assert from_samples(t, kink, order_needed=1).smoothness == 1  # a C^1 problem may use it
+    assert from_samples(t, kink, order_needed=1).smoothness >= 1  # a C^1 problem may use it
 
 
 def test_from_samples_rejects_bad_sample_data():
-    t = np.linspace(0.0, 1.0, 20)
+    t = np.linspace(0.0, 1.0, 40)
     with pytest.raises(TrajectorySmoothnessError, match="pass more samples"):
-        from_samples(t[:9], t[:9])
+        from_samples(t[:23], t[:23])
     with pytest.raises(ValueError, match="strictly increasing"):
         from_samples(t[::-1], t)
     with pytest.raises(ValueError, match="finite"):
         from_samples(t, np.where(t > 0.5, np.nan, t))
-    with pytest.raises(DimensionError, match=r"\(20, dim\)"):
-        from_samples(t, np.ones((19, 2)))
+    with pytest.raises(DimensionError, match=r"\(40, dim\)"):
+        from_samples(t, np.ones((39, 2)))
 
 
 def test_require_names_the_order_and_the_jump():
     rest_to_rest([0.0], [1.0], 0.0, 1.0).require(4, "the crane servo problem")
     t = np.linspace(0.0, 3.0, 101)
-    with pytest.raises(TrajectorySmoothnessError, match=r"only C\^2 .*order 4"):
-        from_samples(t, np.sin(t), order_needed=2).require(4, "the crane servo problem")
+    with pytest.raises(TrajectorySmoothnessError, match=r"only C\^3 .*order 4"):
+        from_samples(t, np.sin(t), order_needed=1).require(4, "the crane servo problem")  # degree 4: C^3
     ramp = PiecewisePolynomial([0.0, 1.0, 2.0], [[[0.0, 1.0]], [[1.0, 2.0]]])
     assert ramp.smoothness == 0
     with pytest.raises(TrajectorySmoothnessError, match=r"1st derivative jumps at t = 1 s"):

@@ -121,7 +121,10 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
     Assumption 1 needs ``H_bar`` nonsingular, i.e. every factor nonzero
     along the maneuver.  Constants are left out.  Only for ``a = n - a``
     (square ``H_bar``); otherwise an empty list.  Memoized per model
-    structure.
+    structure, in the process and on disk beside the compiled kernels
+    (``det_<sha>.pkl`` in :func:`servodae.codegen.kernels.cache_dir`, with
+    its SHA-256; a damaged file is derived again), so a second process runs
+    no SymPy for them.
 
     Parameters
     ----------
@@ -141,15 +144,78 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
     >>> [(f.text, f.reference_only) for f in det_factors(servodae.models.planar())]
     [('l', False), ("g + z''_d", True)]
     """
+    key = _factors_key(crane)
+    hit = _FACTORS.get(key)
+    if hit is None:
+        hit = _load_factors(key)
+    if hit is None:
+        hit = _derive_factors(crane)
+        _store_factors(key, hit)
+    _FACTORS[key] = hit
+    return hit
+
+
+def _factors_key(crane: CraneProblem) -> str:
+    """SHA-256 of what the factors depend on, without deriving anything: the
+    model and the derivation code (the key of the compiled formulations),
+    and this module's code."""
+    from pathlib import Path
+
+    from ..formulations import _model_key
+
+    here = Path(__file__).read_text()
+    return hashlib.sha256(f"det_factors\n{_model_key(crane, 'det_factors')}\n{here}".encode()).hexdigest()[:20]
+
+
+#: First line of a cached factor file, before the SHA-256 of the pickle after it.
+_FACTORS_SEAL = b"servodae det_factors sha256 "
+
+
+def _factors_path(key: str):
+    from ..codegen.kernels import cache_dir
+
+    return cache_dir() / f"det_{key}.pkl"
+
+
+def _load_factors(key: str) -> list[DetFactor] | None:
+    """The factors cached on disk beside the kernels (SymPy expressions,
+    pickled), or ``None`` when missing or damaged (then derived again)."""
+    import pickle
+
+    path = _factors_path(key)
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    head, _, body = data.partition(b"\n")
+    if not head.startswith(_FACTORS_SEAL) or head[len(_FACTORS_SEAL):].decode(errors="replace") != hashlib.sha256(body).hexdigest():
+        return None
+    try:
+        out = pickle.loads(body)
+    except Exception:  # a damaged entry is derived again
+        return None
+    return out if isinstance(out, list) and all(isinstance(f, DetFactor) for f in out) else None
+
+
+def _store_factors(key: str, factors: list[DetFactor]) -> None:
+    import pickle
+
+    from ..io import atomic_path
+
+    body = pickle.dumps(factors, protocol=pickle.HIGHEST_PROTOCOL)
+    try:
+        with atomic_path(_factors_path(key)) as tmp:
+            tmp.write_bytes(_FACTORS_SEAL + hashlib.sha256(body).hexdigest().encode() + b"\n" + body)
+    except OSError:
+        pass  # a cache that cannot be written only costs the derivation next time
+
+
+def _derive_factors(crane: CraneProblem) -> list[DetFactor]:
+    """:func:`det_factors` by SymPy: the determinant of ``H_bar``, factored."""
     H = crane_blocks(crane)["H_bar"]
     if H.rows != H.cols:
         return []
     F = _load_force(crane)
-    parts = ["det_factors"] + [sp.srepr(e) for e in (H, F, sp.Matrix(crane.p), sp.Matrix(crane.gamma_symbols))]
-    key = hashlib.sha256("\n".join(parts).encode()).hexdigest()
-    hit = _FACTORS.get(key)
-    if hit is not None:
-        return hit
     params, p = set(crane.params), set(crane.p)
     out = []
     for fac in _vanishing_factors(H.det(method="berkowitz"), crane):
@@ -162,7 +228,6 @@ def det_factors(crane: CraneProblem) -> list[DetFactor]:
                     break
         force = "" if comp is None else _pretty(sp.factor(F[comp]), crane)
         out.append(DetFactor(fac, _pretty(fac, crane), reference_only, comp, force))
-    _FACTORS[key] = out
     return out
 
 

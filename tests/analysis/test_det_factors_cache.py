@@ -8,7 +8,13 @@ import pytest
 
 import servodae
 from servodae.analysis import assumption1
-from servodae.analysis.assumption1 import _factors_key, _factors_path, det_factors
+from servodae.analysis.assumption1 import det_factors
+
+
+def _factors_path_of(crane):
+    from servodae.analysis.assumption1 import _factors_key, _factors_path
+
+    return _factors_path(_factors_key(crane))
 
 
 @pytest.fixture()
@@ -27,7 +33,7 @@ def _no_sympy(*_args, **_kwargs):
 def test_factors_come_from_disk_without_sympy(fresh, monkeypatch, model):
     crane = servodae.models.get(model)
     derived = det_factors(crane)
-    path = _factors_path(_factors_key(crane))
+    path = _factors_path_of(crane)
     assert path.parent == fresh and path.exists()
     monkeypatch.setattr(assumption1, "_FACTORS", {})  # a new process
     monkeypatch.setattr(assumption1, "_derive_factors", _no_sympy)
@@ -42,7 +48,7 @@ def test_factors_come_from_disk_without_sympy(fresh, monkeypatch, model):
 def test_a_damaged_entry_is_derived_again(fresh, monkeypatch, damage):
     crane = servodae.models.planar()
     derived = det_factors(crane)
-    path = _factors_path(_factors_key(crane))
+    path = _factors_path_of(crane)
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2] if damage is None else damage)
     monkeypatch.setattr(assumption1, "_FACTORS", {})

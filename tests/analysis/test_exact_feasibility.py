@@ -12,7 +12,6 @@ import pytest
 import servodae
 from servodae import InfeasibleTrajectoryError, rest_to_rest
 from servodae.analysis import check_feasibility
-from servodae.analysis.feasibility import _sign_loss
 from servodae.reference import FlatReference
 
 G = servodae.models.GRAVITY
@@ -63,6 +62,8 @@ def test_sign_loss_of_a_polynomial_factor_is_exact():
     """A factor that dips below zero on a window of 1e-7 s (no sampling finds
     it) and one that only touches zero (a double root) are both found; a
     factor that stays positive passes."""
+    from servodae.analysis.feasibility import _sign_loss
+
     crane = servodae.models.planar()
     z, zdd = crane.gamma_symbols[1], crane.gamma_symbols[5]
     # gamma_z = (t - 1)^2 / 2 on [0, 2]: z'' = 1; the factor (z - c) has roots at 1 +- sqrt(2c)

@@ -37,25 +37,34 @@ SCRIPT = textwrap.dedent(
     r, Jy, Jyp = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2))
     k.module._resjac(np.array([0.5, 1.0, 2.0]), np.array([1.0, 2.0]), np.array([0.25, 0.0]), np.zeros(0), r, Jy, Jyp)
     print(r.tolist())
+    if LOOP:  # the shared loop (its own sealed module and Numba files): two backward Euler steps
+        Y, info, finfo, st = np.empty((2, 3)), np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros(3, dtype=np.int64)
+        gam = np.array([[0.01, 0.0], [0.04, 0.0]])  # x = t^2 at t = 0.1, 0.2
+        k.module.bdf_run(np.array([1.0, -1.0]), 0.1, np.array([[0.0, 0.0, 0.0]] * 2), gam, np.zeros(0), 1e-10, 25, Y, info, finfo, st)
+        print(info[0], Y[:, 0].round(12).tolist())
     """
 )
 #: The residual of the pushed mass at that point: x' - x_dot, x_dot' - u, x - g.
 RESIDUAL = "[0.0, 0.0, 0.25]"
+#: Backward Euler on it follows the reference x = g exactly.
+STEPPED = RESIDUAL + "\n0 [0.01, 0.04]"
 
 
-def _run(cache: Path) -> subprocess.CompletedProcess:
+def _run(cache: Path, loop: bool = True) -> subprocess.CompletedProcess:
     env = dict(os.environ, SERVODAE_CACHE=str(cache))
-    return subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, env=env, timeout=300)
+    script = f"LOOP = {loop}\n" + SCRIPT
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
 
 
 @pytest.fixture(scope="module")
 def seeded(tmp_path_factory) -> Path:
-    """A cache holding the pushed mass's module and its Numba files."""
+    """A cache holding the pushed mass's module, the shared loops and their Numba files."""
     cache = tmp_path_factory.mktemp("seeded")
     res = _run(cache)
-    assert res.returncode == 0 and res.stdout.strip() == RESIDUAL, res.stderr
+    assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert "CacheWarning" not in res.stderr
-    assert list(cache.glob("k_*.py")) and list((cache / "__pycache__").glob("*.nbc"))
+    assert list(cache.glob("k_*.py")) and list((cache / "__pycache__").glob("k_*.nbc"))
+    assert list(cache.glob("loops_*.py")) and list((cache / "__pycache__").glob("loops_*.bdf_run-*.nbc"))
     return cache
 
 
@@ -71,8 +80,10 @@ DAMAGE = {
     "truncated module": ("k_*.py", _truncate, "truncated"),
     "empty module": ("k_*.py", lambda p: p.write_bytes(b""), "empty"),
     "edited module": ("k_*.py", lambda p: p.write_text(p.read_text().replace("N = 3", "N = 4")), "SHA-256"),
-    "garbled Numba index": ("__pycache__/*.nbi", _garble, "Numba cache"),
-    "truncated Numba data": ("__pycache__/*.nbc", _truncate, "Numba cache"),
+    "garbled Numba index": ("__pycache__/k_*.nbi", _garble, "Numba cache"),
+    "truncated Numba data": ("__pycache__/k_*.nbc", _truncate, "Numba cache"),
+    "edited loops": ("loops_*.py", lambda p: p.write_text(p.read_text().replace("S = 3", "S = 2")), "SHA-256"),
+    "truncated loop data": ("__pycache__/loops_*.nbc", _truncate, "Numba cache"),
 }
 
 
@@ -87,12 +98,26 @@ def test_a_damaged_entry_is_rebuilt_with_one_notice(seeded, tmp_path, case):
         damage(path)
     first = _run(cache)
     assert first.returncode == 0, first.stderr
-    assert first.stdout.strip() == RESIDUAL
+    assert first.stdout.strip() == STEPPED
     assert first.stderr.count("CacheWarning") == 1, first.stderr
     assert word in first.stderr and str(cache) in first.stderr
     again = _run(cache)  # healed: no notice, no traceback
-    assert again.returncode == 0 and again.stdout.strip() == RESIDUAL, again.stderr
+    assert again.returncode == 0 and again.stdout.strip() == STEPPED, again.stderr
     assert "CacheWarning" not in again.stderr and "Traceback" not in again.stderr
+
+
+def test_two_models_share_one_compiled_loop(seeded, tmp_path):
+    """The loops are compiled once per cache, not once per model: a second
+    DAE's backward Euler adds its kernels' Numba files and no loop file."""
+    cache = tmp_path / "cache"
+    shutil.copytree(seeded, cache)
+    before = {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")}
+    other = SCRIPT.replace('"pushed mass"', '"pushed mass, another model"')
+    env = dict(os.environ, SERVODAE_CACHE=str(cache))
+    res = subprocess.run([sys.executable, "-c", "LOOP = True\n" + other], capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
+    assert len(list(cache.glob("k_*.py"))) == 2
+    assert {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")} == before
 
 
 # -- the cache directory ------------------------------------------------------------------

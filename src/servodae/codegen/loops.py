@@ -1,13 +1,34 @@
-"""Template of the compiled time loops.
+"""The compiled time loops, shared by every model.
 
-This file is not imported as it stands: its source is appended to each
-model's generated kernel module (see ``_codegen``), where the globals
-``_resjac``, ``_adm``, ``_outputs``, ``_blk`` and the constants ``N``,
-``ND``, ``NCOND``, ``HPOW``, ``NBLK``, ``BLK_SIZE``, ``BLK_ROWS``,
-``BLK_COLS``, ``BLK_LINEAR`` are defined.  Each model
-thus gets its own loops, compiled by Numba with the kernels inlined and
-cached on disk next to the generated file (``cache=True``): no Python runs
-per step and no recompilation happens in a second process.
+The loops take the generated kernels of a model (:mod:`.kernels`) as
+Numba first-class functions (``types.FunctionType``) and the model's sizes
+and tables as arguments, and each is compiled once, for the one signature
+in :data:`SIGNATURES`, and cached on disk (``cache=True``): a new model or
+form costs the compilation of its own kernels only.  This file is copied,
+sealed like a kernel module, into the kernel cache
+(:func:`servodae.codegen.kernels.generic_loops`), so its Numba files live
+beside the kernels', are checked and healed the same way, and follow
+``SERVODAE_CACHE`` (with its fallback when that is not writable).
+
+Why first-class functions (measured, ``bench/README.md``): before, the
+loops' source was appended to every generated module so that Numba inlined
+the kernels into them; Numba then compiled the loops again for every model
+and form, about 1.3 s each (two modules for a ``be-redundant`` solve, a
+dozen for ``servodae reproduce``).  A call through the function pointer
+costs a few nanoseconds more than an inlined one, a few per cent of a
+Newton iteration; the step cost measured by ``bench/run.py`` stays within
+that (figures in ``bench/README.md``).
+
+Kernel arguments: ``_resjac(y, yp, gam, par, r, Jy, Jyp)`` (residual and
+Jacobians), ``_adm(y, gam, par, v)`` (first violated admissibility
+condition or -1, ``v`` a work array of length ``NCOND``), ``_blk(k, y, gam,
+par, r, J)`` (block ``k`` of a block lower-triangular algebraic system),
+each given the data pointers of its arrays (:func:`_ptr`; matrices
+row-major).  Through a first-class function an array costs a reference
+count and a struct of seven words: with seven arrays a call took 47 ns,
+with pointers 6 ns (measured, ``bench/README.md``).  ``ND`` is the number
+of differential components, ``HPOW`` the powers of ``h`` that scale the
+Newton increments (:func:`.kernels.newton_powers`).
 
 Status codes written to ``info[0]`` are the members of
 :class:`servodae.errors.Status` (0 success, 1 Newton failed, 2 an
@@ -18,9 +39,58 @@ norm, ``finfo[1]`` the last scaled increment.  They are decoded in one place,
 :func:`servodae.integrators.base.check_status`.
 """
 
-# ruff: noqa: F821  (globals are provided by the generated module)
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
+
+_A1 = types.float64[::1]
+_A2 = types.float64[:, ::1]
+_I1 = types.int64[::1]
+_I2 = types.int64[:, ::1]
+_F, _I = types.float64, types.int64
+_P = types.CPointer(types.float64)
+
+#: The kernels' types: they take the data pointers of C-contiguous float64
+#: arrays (matrices row-major), every generated kernel one of these.
+RESJAC = types.int64(_P, _P, _P, _P, _P, _P, _P)  # (y, yp, gam, par, r, Jy, Jyp)
+POINTWISE = types.int64(_P, _P, _P, _P)  # (y, gam, par, out): _adm, _adm_values, _outputs
+NEWTON = types.int64(_P, _P, _P, _P, _F, _P, _P, _P)  # (y, yp, gam, par, c0, r, A, d)
+BLOCK = types.int64(_I, _P, _P, _P, _P, _P)  # (k, y, gam, par, r, J)
+_RJ, _NW, _PW, _BK = (types.FunctionType(s) for s in (RESJAC, NEWTON, POINTWISE, BLOCK))
+
+#: Loop name -> its one signature: the kernels enter as first-class
+#: functions, so one compiled specialisation serves every model.
+SIGNATURES = {
+    "bdf_run": types.void(_NW, _PW, _A1, _I, _I, _A1, _F, _A2, _A2, _A1, _F, _I, _A2, _I1, _A1, _I1),
+    "radau_run": types.void(_RJ, _PW, _A1, _I, _I, _F, _A1, _A2, _A1, _A2, _A1, _F, _I, _A2, _I1, _A1, _I1),
+    "pointwise_run": types.void(_PW, _A2, _A2, _A1, _A2),
+    "block_run": types.void(_BK, _PW, _I, _I, _I, _I2, _I2, types.boolean[::1], _A1, _A2, _A1, _A1, _F, _I, _A2, _I1, _A1, _I1),
+    "call_resjac": types.int64(_RJ, _A1, _A1, _A1, _A1, _A1, _A2, _A2),
+    "call_pointwise": types.int64(_PW, _A1, _A1, _A1, _A1),
+}
+
+
+@intrinsic
+def _ptr(typingctx, arr):
+    """The data pointer of an array (no reference counting, no copy)."""
+    sig = types.CPointer(arr.dtype)(arr)
+
+    def codegen(context, builder, sig, args):
+        return context.make_array(sig.args[0])(context, builder, args[0]).data
+
+    return sig, codegen
+
+
+@njit(cache=True, error_model="numpy")
+def call_resjac(_resjac, y, yp, gam, par, r, Jy, Jyp):
+    """One call of a residual kernel on arrays (for Python callers)."""
+    return _resjac(_ptr(y), _ptr(yp), _ptr(gam), _ptr(par), _ptr(r), _ptr(Jy), _ptr(Jyp))
+
+
+@njit(cache=True, error_model="numpy")
+def call_pointwise(kernel, y, gam, par, out):
+    """One call of a pointwise kernel on arrays (for Python callers)."""
+    return kernel(_ptr(y), _ptr(gam), _ptr(par), _ptr(out))
 
 
 @njit(cache=True, error_model="numpy")
@@ -94,7 +164,7 @@ def _worst(r):
 
 
 @njit(cache=True, error_model="numpy")
-def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
+def bdf_run(_newton, _adm, HPOW, ND, NCOND, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
     """Fixed-step BDF (backward Euler for ``len(alpha) == 2``).
 
     ``y'_{n+1} ~ (alpha[0] y_{n+1} + sum_j alpha[j] y_{n+1-j}) / h`` for the
@@ -102,13 +172,12 @@ def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
     """
     k = alpha.size - 1
     nsteps = Y.shape[0]
+    N = hist.shape[1]
     H = hist.copy()
     y = np.empty(N)
     yp = np.zeros(ND)
     base = np.zeros(ND)
     r = np.empty(N)
-    Jy = np.zeros((N, N))
-    Jyp = np.zeros((N, ND))
     A = np.empty((N, N))
     d = np.empty(N)
     c0 = alpha[0] / h
@@ -136,22 +205,10 @@ def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
         for it in range(maxit):
             for i in range(ND):
                 yp[i] = c0 * y[i] + base[i]
-            _resjac(y, yp, gam[n], par, r, Jy, Jyp)
+            # the residual and the Newton matrix with the velocities
+            # eliminated, (N - NQ) x (N - NQ) (kernels.py: _newton_targets)
+            _newton(_ptr(y), _ptr(yp), _ptr(gam[n]), _ptr(par), c0, _ptr(r), _ptr(A), _ptr(d))
             stats[1] += 1
-            # The first NQ rows are q' - v = 0, i.e. c0 dq - dv = -r: put
-            # dv = c0 dq + r into the other rows and factor the reduced
-            # (N - NQ) x (N - NQ) matrix only (7 x 7 instead of 10 x 10
-            # for the rotary crane).
-            for i in range(NQ, N):
-                ii = i - NQ
-                s = -r[i]
-                for j in range(NQ):
-                    av = Jy[i, NQ + j] + c0 * Jyp[i, NQ + j]
-                    A[ii, j] = Jy[i, j] + c0 * Jyp[i, j] + c0 * av
-                    s -= av * r[j]
-                for j in range(ND, N):
-                    A[ii, j - NQ] = Jy[i, j]
-                d[ii] = s
             stats[2] += 1
             if not _solve(A, d, N - NQ):
                 info[0] = 3
@@ -179,14 +236,14 @@ def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
         if not ok:
             for i in range(ND):
                 yp[i] = c0 * y[i] + base[i]
-            _resjac(y, yp, gam[n], par, r, Jy, Jyp)
+            _newton(_ptr(y), _ptr(yp), _ptr(gam[n]), _ptr(par), c0, _ptr(r), _ptr(A), _ptr(d))
             info[0] = 1 if err == err else 4
             info[1] = n
             info[2] = _worst(r)
             finfo[0] = np.sqrt(np.sum(r * r))
             finfo[1] = err
             return
-        c = _adm(y, gam[n], par, vbuf)
+        c = _adm(_ptr(y), _ptr(gam[n]), _ptr(par), _ptr(vbuf))
         if c >= 0:
             info[0] = 2
             info[1] = n
@@ -201,12 +258,13 @@ def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
 
 
 @njit(cache=True, error_model="numpy")
-def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
+def radau_run(_resjac, _adm, HPOW, ND, NCOND, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
     """3-stage Radau IIA, ``Y_i' = (1/h) sum_j W_ij (Y_j - y_n)`` with
     ``W = A^-1``; stiffly accurate, ``y_{n+1} = Y_3``.  ``gam[3n + i]`` holds
     the reference at stage ``i`` of step ``n``."""
     S = 3
     nsteps = Y.shape[0]
+    N = y0.size
     M = S * N
     yn = y0.copy()
     yo = y0.copy()
@@ -238,7 +296,7 @@ def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
                         acc += W[s, j] * (Ys[j, i] - yn[i])
                     yp[s, i] = acc / h
             for s in range(S):
-                _resjac(Ys[s], yp[s], gam[S * n + s], par, r, Jy, Jyp)
+                _resjac(_ptr(Ys[s]), _ptr(yp[s]), _ptr(gam[S * n + s]), _ptr(par), _ptr(r), _ptr(Jy), _ptr(Jyp))
                 stats[1] += 1
                 for i in range(N):
                     R[s * N + i] = r[i]
@@ -278,7 +336,7 @@ def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
             finfo[0] = np.sqrt(np.sum(R * R))
             finfo[1] = err
             return
-        c = _adm(Ys[S - 1], gam[S * n + S - 1], par, vbuf)
+        c = _adm(_ptr(Ys[S - 1]), _ptr(gam[S * n + S - 1]), _ptr(par), _ptr(vbuf))
         if c >= 0:
             info[0] = 2
             info[1] = n
@@ -292,19 +350,22 @@ def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
 
 
 @njit(cache=True, error_model="numpy")
-def outputs_run(Y, gam, par, O):
-    """Derived outputs (multipliers, load coordinates, ...) at every point."""
+def pointwise_run(kernel, Y, gam, par, O):
+    """``kernel(Y[n], gam[n], par, O[n])`` at every point: the derived
+    outputs (multipliers, load coordinates, ...) or the values of the
+    admissibility conditions."""
     for n in range(Y.shape[0]):
-        _outputs(Y[n], gam[n], par, O[n])
+        kernel(_ptr(Y[n]), _ptr(gam[n]), _ptr(par), _ptr(O[n]))
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
+def block_run(_blk, _adm, NCOND, NBLK, BLK_SIZE, BLK_ROWS, BLK_COLS, BLK_LINEAR, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
     """Pointwise solution of a purely algebraic, block lower-triangular
     system (the flat form (13)): Newton's method on the nonlinear blocks,
     one exact step on the linear ones; continued from the previous point
     with a linear extrapolation in time (so Newton stays on the branch)."""
     npts = Y.shape[0]
+    N = y0.size
     y = y0.copy()
     yo = y0.copy()
     yoo = y0.copy()
@@ -332,7 +393,7 @@ def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
                 for i in range(m):
                     for j in range(m):
                         J[i, j] = 0.0  # blocks share J: clear the last one's entries
-                _blk(k, y, gam[n], par, r, J)
+                _blk(k, _ptr(y), _ptr(gam[n]), _ptr(par), _ptr(r), _ptr(J))
                 stats[1] += 1
                 for i in range(m):
                     for j in range(m):
@@ -360,14 +421,14 @@ def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
                     break
                 errp = err
             if not ok:
-                _blk(k, y, gam[n], par, r, J)
+                _blk(k, _ptr(y), _ptr(gam[n]), _ptr(par), _ptr(r), _ptr(J))
                 info[0] = 1 if err == err else 4
                 info[1] = n
                 info[2] = BLK_ROWS[k, _worst(r[:m])]
                 finfo[0] = np.sqrt(np.sum(r[:m] * r[:m]))
                 finfo[1] = err
                 return
-        c = _adm(y, gam[n], par, vbuf)
+        c = _adm(_ptr(y), _ptr(gam[n]), _ptr(par), _ptr(vbuf))
         if c >= 0:
             info[0] = 2
             info[1] = n

@@ -112,3 +112,28 @@ def test_algebraic_methods_are_exact(key):
 def test_integrators_refuse_a_wrong_start(pendulum):
     with pytest.raises(ValueError, match="unknowns"):
         get_integrator("be").integrate(pendulum, np.linspace(0, 1, 11), np.zeros(3))
+
+
+def test_block_solve_of_a_coupled_system_without_block_structure():
+    """u^3 + w = g1(t), w^3 + u = g2(t): no label group can be solved alone,
+    so the block solve runs Newton on the whole system (the BDF loop with
+    no differential components); the manufactured g1, g2 make
+    u = 1 + sin(t)/2, w = 2 + cos(t) the solution."""
+    u, w, g1, g2 = symbol("u_cs"), symbol("w_cs"), symbol("g1_cs"), symbol("g2_cs")
+    eqs = [Equation("(c1)", u**3 + w - g1, "u"), Equation("(c2)", w**3 + u - g2, "w")]
+    dae = DAE("coupled test system", (), (u, w), eqs, 1, inputs=(g1, g2))
+
+    def exact_uw(t):
+        t = np.asarray(t, dtype=float)
+        return 1 + np.sin(t) / 2, 2 + np.cos(t)
+
+    def jets(t):
+        U, W = exact_uw(t)
+        return np.stack([U**3 + W, W**3 + U], axis=1)
+
+    form = Formulation.from_dae(dae, jets=jets)
+    assert form.kernels.module.NBLK == 0
+    t = np.linspace(0.0, 3.0, 61)
+    Y, _ = get_integrator("block").integrate(form, t, np.array([0.9, 2.1]))
+    U, W = exact_uw(t)
+    assert np.max(np.abs(Y[:, 0] - U)) < 1e-12 and np.max(np.abs(Y[:, 1] - W)) < 1e-12

@@ -297,7 +297,7 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
         f"NOUT = {len(outputs)}",
         f"HPOW = np.array({newton_powers(dae)!r})",
         _function("_resjac_p", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets),
-        _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc)),
+        _newton_source(F, Jy, Jyp, nq, loc, unpack),
     ]
     cond_lines = []
     for k, c in enumerate(conditions):
@@ -320,6 +320,27 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
     parts.append(_function("_outputs_p", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)]))
     parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par"))))
     return "\n\n\n".join(parts) + "\n"
+
+
+def _newton_source(F, Jy, Jyp, nq: int, loc, unpack) -> str:
+    """``_newton_p(y, yp, gam, par, c0, r, A, d)`` (see :func:`_newton_targets`);
+    for a purely algebraic DAE ``A = Jy`` and ``d = -r``: a call of
+    ``_resjac_p`` then, not a second elimination of common subexpressions."""
+    if nq:
+        return _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc))
+    n = len(F)
+    return "\n".join(
+        [
+            "@njit(cache=True, error_model='numpy')",
+            "def _newton_p(y, yp, gam, par, c0, r, A, d):",
+            f"    for i in range({n * n}):",
+            "        A[i] = 0.0",
+            "    _resjac_p(y, yp, gam, par, r, A, d)  # no differential components: Jyp has no columns",
+            f"    for i in range({n}):",
+            "        d[i] = -r[i]",
+            "    return 0",
+        ]
+    )
 
 
 def _newton_targets(F, Jy, Jyp, nq: int, loc) -> list[tuple[str, sp.Expr]]:

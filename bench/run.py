@@ -305,31 +305,52 @@ def cli_command(out: str) -> tuple[list[str], str]:
         return [sys.executable, "-c", code], "python -c (servodae CLI not available): solve + to_csv"
 
 
+def _loops_only(full: Path, dest: Path) -> None:
+    """A cache holding only the shared loops of ``full`` (what a new model,
+    form or parameter set finds on a machine that ran servodae before)."""
+    (dest / "__pycache__").mkdir(parents=True)
+    for f in full.glob("loops_*.py"):
+        shutil.copy2(f, dest / f.name)
+    for f in (full / "__pycache__").glob("loops_*"):
+        shutil.copy2(f, dest / "__pycache__" / f.name)
+
+
 def cold_start(cold_runs: int, warm_runs: int) -> tuple[float, float]:
+    """Whole-process times: an empty ``SERVODAE_CACHE`` (everything compiled,
+    the shared loops included), a cache with only the shared loops (the
+    model's kernels compiled), and the second run (nothing compiled)."""
     tmp = Path(tempfile.mkdtemp(prefix="servodae_bench_"))
     cmd, shown = cli_command(str(tmp / "x.csv"))
     print(f"\nwhole process: {shown}")
     env = dict(os.environ)
-    colds, warms = [], []
+    colds, models, warms = [], [], []
+
+    def timed(cache: Path, into: list, what: str) -> None:
+        env["SERVODAE_CACHE"] = str(cache)
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        into.append(time.perf_counter() - t0)
+        if p.returncode != 0:
+            print(f"  {what} run failed:", p.stderr.strip().splitlines()[-1:] or p.stdout[-200:])
+
     try:
         for k in range(cold_runs):
-            env["SERVODAE_CACHE"] = str(tmp / f"cache{k}")  # empty: derive, generate, compile
-            t0 = time.perf_counter()
-            p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-            colds.append(time.perf_counter() - t0)
-            if p.returncode != 0:
-                print("  cold run failed:", p.stderr.strip().splitlines()[-1:] or p.stdout[-200:])
+            timed(tmp / f"cache{k}", colds, "cold")  # empty: derive, generate, compile
+        for k in range(cold_runs):
+            _loops_only(tmp / "cache0", tmp / f"loops{k}")
+            timed(tmp / f"loops{k}", models, "new-model")
         for _ in range(warm_runs):
-            t0 = time.perf_counter()
-            p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-            warms.append(time.perf_counter() - t0)
-            if p.returncode != 0:
-                print("  cached run failed:", p.stderr.strip().splitlines()[-1:])
+            timed(tmp / "cache0", warms, "cached")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    cold, warm = min(colds), min(warms)
-    print(f"  cold (empty SERVODAE_CACHE): {cold:.2f} s   (best of {cold_runs}: {', '.join(f'{c:.2f}' for c in colds)})")
-    print(f"  cached (second run, same cache): {warm:.2f} s   (best of {warm_runs}: {', '.join(f'{c:.2f}' for c in warms)})")
+    cold, model, warm = min(colds), min(models), min(warms)
+
+    def best(xs):
+        return f"best of {len(xs)}: {', '.join(f'{c:.2f}' for c in xs)}"
+
+    print(f"  cold (empty SERVODAE_CACHE): {cold:.2f} s   ({best(colds)})")
+    print(f"  new model (only the shared loops cached): {model:.2f} s   ({best(models)})")
+    print(f"  cached (second run, same cache): {warm:.2f} s   ({best(warms)})")
     return cold, warm
 
 
@@ -472,7 +493,7 @@ def main() -> int:
 
     if not args.quick:
         cold, warm = cold_start(2, 3)
-        print(f"  targets: cold < 15 s {'met' if cold < 15 else 'MISSED'}, cached < 2 s {'met' if warm < 2 else 'MISSED'}")
+        print(f"  targets (issue 13): cold <= 4 s {'met' if cold <= 4 else 'MISSED'}, cached <= 0.8 s {'met' if warm <= 0.8 else 'MISSED'}")
     if args.profile:
         profile(args.quick)
 

@@ -1,31 +1,55 @@
 """Compiled kernels generated from a symbolic DAE.
 
 Backend choice (measured, see ``bench/README.md``): Numba.  The generated
-module holds the residual and its two Jacobians with common subexpressions
-eliminated (``sympy.cse``) *and* the time loops of ``loops.py``, so Numba
-inlines the kernels into the loops and a whole fixed-step integration runs
-as one compiled call.  Against CasADi's JIT the same Newton iteration was as
-fast or faster per step (the kernels are a few hundred flops and the
-hand-written elimination avoids LAPACK call overhead), and Numba's on-disk
-cache makes a second process start in well under a second, while generated C
-would need a compiler round trip per model plus hand-written loops in C.
+module holds the residual and its two Jacobians, the BDF Newton system and
+the admissibility conditions and outputs, with common subexpressions
+eliminated (``sympy.cse``), as Numba functions on data pointers.  The time
+loops are not in it: they live in one module (:mod:`.loops`) compiled once
+per kernel cache, and take a model's kernels as first-class functions
+(:func:`generic_loops`, :func:`loop`; each generated module gets
+``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run`` and
+``adm_values_run`` with its kernels bound, and ``_resjac``, ``_outputs``,
+``_adm_values``, ``_adm`` on arrays for Python callers).
+
+Why this design, by measurement (2 shared cores, ``bench/README.md``):
+
+* Before, the loops' source was appended to every generated module so that
+  Numba inlined the kernels; it then compiled the loops again for every
+  model and form, about 1.3 s each.  Shared, they are compiled once.
+* Through a first-class function, array arguments cost 47 ns a call (seven
+  arrays); data pointers 6 ns.  Assembling the Newton matrix in the shared
+  loop, where the sizes are not compile-time constants, made the rotary
+  crane's step 17 % slower; generated per model (:func:`_newton_targets`)
+  the step costs 0.93 to 1.04 times what it cost with the inlined loops,
+  and the flat block solve, whose blocks no longer bloat the loop, 0.71 to
+  0.84 times.
+* Against CasADi's JIT the same Newton iteration was as fast or faster per
+  step (the kernels are a few hundred flops and the hand-written
+  elimination avoids LAPACK call overhead), and Numba's on-disk cache makes
+  a second process start without compiling, while generated C would need a
+  compiler round trip per model plus hand-written loops in C.
 
 Layout of a step's unknowns ``y = (q, q_dot, z)`` with ``ND = 2 len(q)``
 differential components, derivatives ``yp = (q', q_dot')``, the reference
 jets ``gam = (gamma, gamma', ..., gamma'''')`` and the parameter vector
-``par`` (sorted by name).  Kernels:
+``par`` (sorted by name).  Kernels (each on the data pointers of
+C-contiguous float64 arrays, matrices row-major):
 
-* ``_resjac(y, yp, gam, par, r, Jy, Jyp)`` -- ``F``, ``dF/dy``, ``dF/dyp``;
-* ``_adm(y, gam, par, v)`` -- first violated admissibility condition or -1
-  (``v`` a work array of length ``NCOND``, allocated once per loop);
-* ``_outputs(y, gam, par, o)`` -- derived quantities.
+* ``_resjac_p(y, yp, gam, par, r, Jy, Jyp)`` -- ``F``, ``dF/dy``, ``dF/dyp``;
+* ``_newton_p(y, yp, gam, par, c0, r, A, d)`` -- ``F`` and the Newton
+  system of a BDF step with the velocities eliminated;
+* ``_adm_p(y, gam, par, v)`` -- first violated admissibility condition or
+  -1 (``v`` a work array of length ``NCOND``); ``_adm_values_p`` their values;
+* ``_outputs_p(y, gam, par, o)`` -- derived quantities;
+* ``_blk_p(k, y, gam, par, r, J)`` -- block ``k`` of the flat form.
 
 The disk cache (:func:`cache_dir`) heals itself: every generated module
 ends with a line holding the SHA-256 of the text before it, written last
 (atomically, :func:`servodae.io.write_text`), and a module whose line is
 missing or does not match -- truncated, emptied, edited -- is removed and
 generated again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
-``*.nbc``) of a module; each repair is announced by one
+``*.nbc``) of a module; the same holds for the sealed copy of the loops
+(``loops_<sha>.py``) and its Numba files; each repair is announced by one
 :class:`CacheWarning`.  A cache directory that cannot be written is replaced
 by a private temporary one, with a warning that says what to set.
 """

@@ -137,3 +137,26 @@ def test_block_solve_of_a_coupled_system_without_block_structure():
     Y, _ = get_integrator("block").integrate(form, t, np.array([0.9, 2.1]))
     U, W = exact_uw(t)
     assert np.max(np.abs(Y[:, 0] - U)) < 1e-12 and np.max(np.abs(Y[:, 1] - W)) < 1e-12
+
+
+def test_compiled_loops_refuse_arrays_of_the_wrong_size(pendulum):
+    """The kernels take raw pointers: every array is checked before a loop
+    or a kernel runs, so a wrong size is an error, not a write out of bounds."""
+    mod = pendulum.kernels.module
+    n, T = pendulum.n, 4
+    info, finfo, st = np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros(3, dtype=np.int64)
+    gam, par = np.zeros((T, 2)), pendulum.params
+    alpha, hist = np.array([1.0, -1.0]), np.zeros((2, n))
+    with pytest.raises(ValueError, match="hist has 6 entries per row; the kernels need 5"):
+        mod.bdf_run(alpha, 0.1, np.zeros((2, n + 1)), gam, par, 1e-10, 25, np.empty((T, n)), info, finfo, st)
+    with pytest.raises(ValueError, match="Y has 4 columns"):
+        mod.bdf_run(alpha, 0.1, hist, gam, par, 1e-10, 25, np.empty((T, n - 1)), info, finfo, st)
+    with pytest.raises(ValueError, match="gam must have a row for each of the 4 points"):
+        mod.bdf_run(alpha, 0.1, hist, gam[:2], par, 1e-10, 25, np.empty((T, n)), info, finfo, st)
+    with pytest.raises(TypeError, match="info must be a writable C-contiguous int64"):
+        mod.bdf_run(alpha, 0.1, hist, gam, par, 1e-10, 25, np.empty((T, n)), info.astype(float), finfo, st)
+    with pytest.raises(ValueError, match="Jy has shape"):
+        mod._resjac(np.zeros(n), np.zeros(4), np.zeros(2), par, np.zeros(n), np.zeros((n, n - 1)), np.zeros((n, 4)))
+    r = np.zeros(n)
+    mod._resjac(np.zeros(n), np.zeros(4), np.ones(2), par, r, np.zeros((n, n)), np.zeros((n, 4)))
+    assert r.tolist() == [0.0, 0.0, -1.0, 9.81 - 1.0, -0.5]  # x' - x_dot, y' - y_dot, (p1), (p2), (p3) at rest at 0

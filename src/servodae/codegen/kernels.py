@@ -633,12 +633,15 @@ def _out(a, dtype, ndim: int, what: str):
     return a
 
 
-def _sized(a, size: int, what: str):
-    """``a`` as float64 C-contiguous if it has at least ``size`` elements per
-    row (the kernels read and write fixed offsets of raw pointers)."""
+def _sized(a, size: int, what: str, exact: bool = False):
+    """``a`` as float64 C-contiguous if it has at least (``exact``: just)
+    ``size`` entries per row: the kernels read and write fixed offsets of
+    raw pointers, and the loops take the number of unknowns from ``hist``
+    and ``y0``."""
     a = _f1(a)
-    if (a.shape[-1] if a.ndim else 1) < size:
-        raise ValueError(f"{what} has {a.shape[-1] if a.ndim else 1} entries per row; the kernels need {size}")
+    have = a.shape[-1] if a.ndim else 1
+    if have < size or (exact and have != size):
+        raise ValueError(f"{what} has {have} entries per row; the kernels need {size}")
     return a
 
 
@@ -680,22 +683,22 @@ def _attach_loops(mod) -> None:
     def status(Y, info, finfo, stats):
         return rows(Y, n, "Y"), _out(info, _I8, 1, "info"), _out(finfo, _F8, 1, "finfo"), _out(stats, _I8, 1, "stats")
 
-    def inputs(gam, par, rows):
+    def inputs(gam, par, npts):
         gam, par = _sized(gam, nin, "gam"), _sized(par, npar, "par")
-        if gam.ndim != 2 or gam.shape[0] < rows:
-            raise ValueError(f"gam must have a row for each of the {rows} points")
+        if gam.ndim != 2 or gam.shape[0] < npts:
+            raise ValueError(f"gam must have a row for each of the {npts} points")
         return gam, par
 
     def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
         run, (rj, adm) = bind("bdf_run", "_newton_p", "_adm_p")
         st = status(Y, info, finfo, stats)
-        run(rj, adm, hpow, nd, ncond, _f1(alpha), float(h), _sized(hist, n, "hist"), *inputs(gam, par, Y.shape[0]), float(tol), int(maxit), *st)
+        run(rj, adm, hpow, nd, ncond, _f1(alpha), float(h), _sized(hist, n, "hist", exact=True), *inputs(gam, par, Y.shape[0]), float(tol), int(maxit), *st)
 
     def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
         run, (rj, adm) = bind("radau_run", "_resjac_p", "_adm_p")
         st = status(Y, info, finfo, stats)
         gam, par = inputs(gam, par, 3 * Y.shape[0])
-        run(rj, adm, hpow, nd, ncond, float(h), _sized(y0, n, "y0"), gam, par, _f1(W), _f1(cc), float(tol), int(maxit), *st)
+        run(rj, adm, hpow, nd, ncond, float(h), _sized(y0, n, "y0", exact=True), gam, par, _f1(W), _f1(cc), float(tol), int(maxit), *st)
 
     def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
         run, (blk, adm) = bind("block_run", "_blk_p", "_adm_p")
@@ -704,16 +707,16 @@ def _attach_loops(mod) -> None:
         if ts.shape != (Y.shape[0],):
             raise ValueError(f"ts has shape {ts.shape}; Y has {Y.shape[0]} rows")
         gam, par = inputs(gam, par, Y.shape[0])
-        run(blk, adm, ncond, int(mod.NBLK), int(mod.BLK_SIZE), mod.BLK_ROWS, mod.BLK_COLS, mod.BLK_LINEAR, ts, gam, par, _sized(y0, n, "y0"), float(tol), int(maxit), *st)
+        run(blk, adm, ncond, int(mod.NBLK), int(mod.BLK_SIZE), mod.BLK_ROWS, mod.BLK_COLS, mod.BLK_LINEAR, ts, gam, par, _sized(y0, n, "y0", exact=True), float(tol), int(maxit), *st)
 
     def outputs_run(Y, gam, par, O):
         run, (out,) = bind("outputs_run", "_outputs_p")
-        Y = _sized(Y, n, "Y")
+        Y = _sized(Y, n, "Y", exact=True)
         run(out, Y, *inputs(gam, par, Y.shape[0]), rows(O, nout, "O"))
 
     def adm_values_run(Y, gam, par, V):
         run, (adm,) = bind("adm_values_run", "_adm_values_p")
-        Y = _sized(Y, n, "Y")
+        Y = _sized(Y, n, "Y", exact=True)
         run(adm, Y, *inputs(gam, par, Y.shape[0]), rows(V, ncond, "V"))
 
     def point(y, gam, par):

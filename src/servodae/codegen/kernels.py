@@ -16,8 +16,8 @@ Why this design, by measurement (2 shared cores, ``bench/README.md``):
 * Before, the loops' source was appended to every generated module so that
   Numba inlined the kernels; it then compiled the loops again for every
   model and form, about 1.3 s each.  Shared, they are compiled once.
-* Through a first-class function, array arguments cost 47 ns a call (seven
-  arrays); data pointers 6 ns.  Assembling the Newton matrix in the shared
+* Through a first-class function, array arguments cost 23 ns a call (seven
+  arrays); data pointers 2.6 ns (``bench/first_class.py``).  Assembling the Newton matrix in the shared
   loop, where the sizes are not compile-time constants, made the rotary
   crane's step 17 % slower; generated per model (:func:`_newton_targets`)
   the step costs 0.93 to 1.04 times what it cost with the inlined loops,

@@ -25,8 +25,8 @@ condition or -1, ``v`` a work array of length ``NCOND``), ``_blk(k, y, gam,
 par, r, J)`` (block ``k`` of a block lower-triangular algebraic system),
 each given the data pointers of its arrays (:func:`_ptr`; matrices
 row-major).  Through a first-class function an array costs a reference
-count and a struct of seven words: with seven arrays a call took 47 ns,
-with pointers 6 ns (measured, ``bench/README.md``).  ``ND`` is the number
+count and a struct of seven words: with seven arrays a call took 23 ns,
+with pointers 2.6 ns (``bench/first_class.py``).  ``ND`` is the number
 of differential components, ``HPOW`` the powers of ``h`` that scale the
 Newton increments (:func:`.kernels.newton_powers`).
 

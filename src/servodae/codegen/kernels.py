@@ -1,31 +1,55 @@
 """Compiled kernels generated from a symbolic DAE.
 
 Backend choice (measured, see ``bench/README.md``): Numba.  The generated
-module holds the residual and its two Jacobians with common subexpressions
-eliminated (``sympy.cse``) *and* the time loops of ``loops.py``, so Numba
-inlines the kernels into the loops and a whole fixed-step integration runs
-as one compiled call.  Against CasADi's JIT the same Newton iteration was as
-fast or faster per step (the kernels are a few hundred flops and the
-hand-written elimination avoids LAPACK call overhead), and Numba's on-disk
-cache makes a second process start in well under a second, while generated C
-would need a compiler round trip per model plus hand-written loops in C.
+module holds the residual and its two Jacobians, the BDF Newton system and
+the admissibility conditions and outputs, with common subexpressions
+eliminated (``sympy.cse``), as Numba functions on data pointers.  The time
+loops are not in it: they live in one module (:mod:`.loops`) compiled once
+per kernel cache, and take a model's kernels as first-class functions
+(:func:`generic_loops`, :func:`loop`; each generated module gets
+``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run`` and
+``adm_values_run`` with its kernels bound, and ``_resjac``, ``_outputs``,
+``_adm_values``, ``_adm`` on arrays for Python callers).
+
+Why this design, by measurement (2 shared cores, ``bench/README.md``):
+
+* Before, the loops' source was appended to every generated module so that
+  Numba inlined the kernels; it then compiled the loops again for every
+  model and form, about 1.3 s each.  Shared, they are compiled once.
+* Through a first-class function, array arguments cost 23 ns a call (seven
+  arrays); data pointers 2.6 ns (``bench/first_class.py``).  Assembling the Newton matrix in the shared
+  loop, where the sizes are not compile-time constants, made the rotary
+  crane's step 17 % slower; generated per model (:func:`_newton_targets`)
+  the step costs 0.93 to 1.04 times what it cost with the inlined loops,
+  and the flat block solve, whose blocks no longer bloat the loop, 0.71 to
+  0.84 times.
+* Against CasADi's JIT the same Newton iteration was as fast or faster per
+  step (the kernels are a few hundred flops and the hand-written
+  elimination avoids LAPACK call overhead), and Numba's on-disk cache makes
+  a second process start without compiling, while generated C would need a
+  compiler round trip per model plus hand-written loops in C.
 
 Layout of a step's unknowns ``y = (q, q_dot, z)`` with ``ND = 2 len(q)``
 differential components, derivatives ``yp = (q', q_dot')``, the reference
 jets ``gam = (gamma, gamma', ..., gamma'''')`` and the parameter vector
-``par`` (sorted by name).  Kernels:
+``par`` (sorted by name).  Kernels (each on the data pointers of
+C-contiguous float64 arrays, matrices row-major):
 
-* ``_resjac(y, yp, gam, par, r, Jy, Jyp)`` -- ``F``, ``dF/dy``, ``dF/dyp``;
-* ``_adm(y, gam, par, v)`` -- first violated admissibility condition or -1
-  (``v`` a work array of length ``NCOND``, allocated once per loop);
-* ``_outputs(y, gam, par, o)`` -- derived quantities.
+* ``_resjac_p(y, yp, gam, par, r, Jy, Jyp)`` -- ``F``, ``dF/dy``, ``dF/dyp``;
+* ``_newton_p(y, yp, gam, par, c0, r, A, d)`` -- ``F`` and the Newton
+  system of a BDF step with the velocities eliminated;
+* ``_adm_p(y, gam, par, v)`` -- first violated admissibility condition or
+  -1 (``v`` a work array of length ``NCOND``); ``_adm_values_p`` their values;
+* ``_outputs_p(y, gam, par, o)`` -- derived quantities;
+* ``_blk_p(k, y, gam, par, r, J)`` -- block ``k`` of the flat form.
 
 The disk cache (:func:`cache_dir`) heals itself: every generated module
 ends with a line holding the SHA-256 of the text before it, written last
 (atomically, :func:`servodae.io.write_text`), and a module whose line is
 missing or does not match -- truncated, emptied, edited -- is removed and
 generated again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
-``*.nbc``) of a module; each repair is announced by one
+``*.nbc``) of a module; the same holds for the sealed copy of the loops
+(``loops_<sha>.py``) and its Numba files; each repair is announced by one
 :class:`CacheWarning`.  A cache directory that cannot be written is replaced
 by a private temporary one, with a warning that says what to set.
 """
@@ -280,8 +304,9 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
         return sp.sympify(e).xreplace(subs)
 
     targets = [(f"r[{i}]", loc(e)) for i, e in enumerate(F)]
-    targets += [(f"Jy[{i}, {j}]", loc(Jy[i, j])) for i in range(Jy.rows) for j in range(Jy.cols) if Jy[i, j] != 0]
-    targets += [(f"Jyp[{i}, {j}]", loc(Jyp[i, j])) for i in range(Jyp.rows) for j in range(Jyp.cols) if Jyp[i, j] != 0]
+    # the kernels take data pointers (see loops.py): row-major flat indices
+    targets += [(f"Jy[{i * Jy.cols + j}]", loc(Jy[i, j])) for i in range(Jy.rows) for j in range(Jy.cols) if Jy[i, j] != 0]
+    targets += [(f"Jyp[{i * 2 * nq + j}]", loc(Jyp[i, j])) for i in range(Jyp.rows) for j in range(Jyp.cols) if Jyp[i, j] != 0]
     # Jyp is stored with ND = 2 nq columns (q', q_dot'), the same as yp.
     parts = [
         "# generated by servodae from " + dae.name.replace("\n", " "),
@@ -291,20 +316,24 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
         f"N = {len(y)}",
         f"ND = {2 * nq}",
         f"NCOND = {max(len(conditions), 1)}",
+        f"NIN = {len(dae.input_symbols)}",
+        f"NPAR = {len(dae.param_symbols)}",
+        f"NOUT = {len(outputs)}",
         f"HPOW = np.array({newton_powers(dae)!r})",
-        _function("_resjac", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets),
+        _function("_resjac_p", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets),
+        _newton_source(F, Jy, Jyp, nq, loc, unpack),
     ]
     cond_lines = []
     for k, c in enumerate(conditions):
         cond_lines.append((f"_v{k}", loc(c)))
-    adm = _function("_adm_values", ["y", "gam", "par", "v"], unpack_for(unpack, ("y", "gam", "par")), [(f"v[{k}]", e) for k, (_, e) in enumerate(cond_lines)])
+    adm = _function("_adm_values_p", ["y", "gam", "par", "v"], unpack_for(unpack, ("y", "gam", "par")), [(f"v[{k}]", e) for k, (_, e) in enumerate(cond_lines)])
     parts.append(adm)
     parts.append(
         "\n".join(
             [
                 "@njit(cache=True, error_model='numpy')",
-                "def _adm(y, gam, par, v):",
-                "    _adm_values(y, gam, par, v)",
+                "def _adm_p(y, gam, par, v):",
+                "    _adm_values_p(y, gam, par, v)",
                 f"    for k in range({len(conditions)}):",
                 "        if not v[k] > 0.0:",
                 "            return k",
@@ -312,21 +341,52 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
             ]
         )
     )
-    parts.append(_function("_outputs", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)]))
-    parts.append(
-        "\n".join(
-            [
-                "@njit(cache=True, error_model='numpy')",
-                "def adm_values_run(Y, gam, par, V):",
-                "    for n in range(Y.shape[0]):",
-                "        _adm_values(Y[n], gam[n], par, V[n])",
-            ]
-        )
-    )
+    parts.append(_function("_outputs_p", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)]))
     parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par"))))
-    loops = (Path(__file__).parent / "loops.py").read_text()
-    parts.append(loops.split('"""', 2)[2])  # drop the template's docstring
     return "\n\n\n".join(parts) + "\n"
+
+
+def _newton_source(F, Jy, Jyp, nq: int, loc, unpack) -> str:
+    """``_newton_p(y, yp, gam, par, c0, r, A, d)`` (see :func:`_newton_targets`);
+    for a purely algebraic DAE ``A = Jy`` and ``d = -r``: a call of
+    ``_resjac_p`` then, not a second elimination of common subexpressions."""
+    if nq:
+        return _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc))
+    n = len(F)
+    return "\n".join(
+        [
+            "@njit(cache=True, error_model='numpy')",
+            "def _newton_p(y, yp, gam, par, c0, r, A, d):",
+            f"    for i in range({n * n}):",
+            "        A[i] = 0.0",
+            "    _resjac_p(y, yp, gam, par, r, A, d)  # no differential components: Jyp has no columns",
+            f"    for i in range({n}):",
+            "        d[i] = -r[i]",
+            "    return 0",
+        ]
+    )
+
+
+def _newton_targets(F, Jy, Jyp, nq: int, loc) -> list[tuple[str, sp.Expr]]:
+    """The Newton system of a step in which ``yp[:ND] = c0 y[:ND] + base``
+    (BDF), with the velocities eliminated: the first ``nq`` rows are
+    ``q' - v = 0``, so ``dv = c0 dq + r[:nq]``, and the other rows give the
+    ``(N - nq) x (N - nq)`` system ``A (dq, dz) = d`` (7 x 7 instead of
+    10 x 10 for the rotary crane).  ``A`` is stored with row stride ``N``.
+
+    Generated per model rather than assembled in the shared loop from
+    ``Jy`` and ``Jyp``: there the sizes are not known to the compiler, and
+    the step cost of the rotary crane rose by 17 % (measured,
+    ``bench/README.md``); here the zeros drop out symbolically."""
+    n = len(F)
+    c0 = sp.Symbol("c0", real=True)
+    out = [(f"r[{i}]", loc(e)) for i, e in enumerate(F)]
+    for ii, i in enumerate(range(nq, n)):
+        dv = [Jy[i, nq + j] + c0 * Jyp[i, nq + j] for j in range(nq)]
+        row = [Jy[i, j] + c0 * Jyp[i, j] + c0 * dv[j] for j in range(nq)] + [Jy[i, j] for j in range(2 * nq, n)]
+        out += [(f"A[{ii * n + jj}]", loc(e)) for jj, e in enumerate(row)]
+        out.append((f"d[{ii}]", loc(-F[i] - sum((dv[j] * F[j] for j in range(nq)), sp.S.Zero))))
+    return out
 
 
 def block_triangular(dae: DAE) -> list[tuple[list[int], list[int]]] | None:
@@ -380,13 +440,13 @@ def _block_source(dae: DAE, y, F, loc, unpack) -> str:
         J = R.jacobian(sp.Matrix([y[j] for j in cc]))
         linear.append(not (J.free_symbols & {y[j] for j in cc}))
         tg = [(f"r[{a}]", loc(R[a])) for a in range(R.rows)]
-        tg += [(f"J[{a}, {b}]", loc(J[a, b])) for a in range(J.rows) for b in range(J.cols) if J[a, b] != 0]
+        tg += [(f"J[{a * size + b}]", loc(J[a, b])) for a in range(J.rows) for b in range(J.cols) if J[a, b] != 0]
         # inlined: a call per block per point otherwise costs more than the block
         funcs.append(_function(f"_blk{k}", ["y", "gam", "par", "r", "J"], unpack, tg, inline=True))
     lines.append(f"BLK_ROWS = np.array({rows.tolist()!r}, dtype=np.int64)")
     lines.append(f"BLK_COLS = np.array({cols.tolist()!r}, dtype=np.int64)")
     lines.append(f"BLK_LINEAR = np.array({[bool(v) for v in linear] or [False]!r})")
-    disp = ["@njit(cache=True, error_model='numpy', inline='always')", "def _blk(k, y, gam, par, r, J):"]
+    disp = ["@njit(cache=True, error_model='numpy')", "def _blk_p(k, y, gam, par, r, J):"]
     for k in range(len(blocks)):
         disp.append(f"    {'if' if k == 0 else 'elif'} k == {k}:")
         disp.append(f"        _blk{k}(y, gam, par, r, J)")
@@ -483,6 +543,207 @@ def _import(key: str, path: Path, output_names, condition_names) -> Kernels:
     sys.modules[modname] = mod
     exec(code, mod.__dict__)
     _check_numba_files(path)  # their data refers to the module: import it first
+    _attach_loops(mod)
     k = Kernels(mod, mod.N, mod.ND, tuple(output_names), tuple(condition_names), path, key)
     _LOADED[key] = k
     return k
+
+
+# -- the shared loops ------------------------------------------------------------------------
+_TEMPLATE = Path(__file__).with_name("loops.py")
+#: The imported loop module per cache directory, and its compiled loops by name.
+_GENERIC: dict[Path, object] = {}
+_COMPILED: dict[tuple[Path, str], object] = {}
+
+
+def generic_loops():
+    """The module of the shared loops (:mod:`servodae.codegen.loops`),
+    imported from its sealed copy ``loops_<sha>.py`` in :func:`cache_dir`
+    (written when missing or damaged), so that Numba caches the loops
+    beside the kernels, once per cache directory."""
+    d = cache_dir()
+    if d not in _GENERIC:
+        text = _TEMPLATE.read_text()
+        tag = hashlib.sha256(text.encode()).hexdigest()[:16]
+        path = d / f"loops_{tag}.py"
+        if not (path.exists() and _check_entry(path)):
+            write_text(path, _sealed(text))
+        modname = f"servodae_loops_{tag}"
+        spec = importlib.util.spec_from_file_location(modname, path)
+        mod = importlib.util.module_from_spec(spec)
+        code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
+        sys.modules[modname] = mod
+        exec(code, mod.__dict__)
+        _check_numba_files(path)
+        _GENERIC[d] = mod
+    return _GENERIC[d]
+
+
+def loop(name: str):
+    """The shared loop ``name``, compiled (or loaded from the cache) for its
+    one signature on first use; further compilation is disabled, so that no
+    argument can make Numba specialise it again."""
+    mod = generic_loops()
+    k = (Path(mod.__file__), name)
+    if k not in _COMPILED:
+        disp = getattr(mod, name)
+        disp.compile(mod.SIGNATURES[name])
+        disp.disable_compile()
+        _COMPILED[k] = disp
+    return _COMPILED[k]
+
+
+def _f1(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _first_class(mod, name: str, sig):
+    """The kernel ``mod.<name>`` as a first-class function value for the
+    loops: compiled (or loaded from the cache) for ``sig`` once, then passed
+    by its address (Numba's wrapper address protocol).  Passing the
+    dispatcher itself makes Numba resolve the conversion and look the
+    address up again on every call: 80 us a call."""
+    cache = mod.__dict__.setdefault("_FIRST_CLASS", {})
+    if name not in cache:
+        from numba.core.types import WrapperAddressProtocol
+
+        disp = getattr(mod, name)
+        disp.compile(sig)
+        cres = disp.overloads[sig.args]
+        addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+
+        class FirstClass(WrapperAddressProtocol):
+            kernel = disp  # the compiled library stays alive with it
+
+            def __wrapper_address__(self):
+                return addr
+
+            def signature(self):
+                return sig
+
+        cache[name] = FirstClass()
+    return cache[name]
+
+
+def _out(a, dtype, ndim: int, what: str):
+    """``a`` if it can be written by a loop (the compiled entry point does
+    not check types), else a TypeError."""
+    if not (isinstance(a, np.ndarray) and a.dtype == dtype and a.ndim == ndim and a.flags.c_contiguous and a.flags.writeable):
+        raise TypeError(f"{what} must be a writable C-contiguous {np.dtype(dtype).name} array with {ndim} dimension(s)")
+    return a
+
+
+def _sized(a, size: int, what: str, exact: bool = False):
+    """``a`` as float64 C-contiguous if it has at least (``exact``: just)
+    ``size`` entries per row: the kernels read and write fixed offsets of
+    raw pointers, and the loops take the number of unknowns from ``hist``
+    and ``y0``."""
+    a = _f1(a)
+    have = a.shape[-1] if a.ndim else 1
+    if have < size or (exact and have != size):
+        raise ValueError(f"{what} has {have} entries per row; the kernels need {size}")
+    return a
+
+
+_F8, _I8 = np.dtype(np.float64), np.dtype(np.int64)
+
+
+def _attach_loops(mod) -> None:
+    """Give a generated module the loops with its kernels bound:
+    ``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run``,
+    ``adm_values_run`` (their arguments as documented in
+    :mod:`servodae.codegen.loops`, without the kernels and the tables),
+    and the kernels on arrays for Python callers: ``_resjac(y, yp, gam,
+    par, r, Jy, Jyp)``, ``_outputs(y, gam, par, o)``, ``_adm_values(y, gam,
+    par, v)``, ``_adm(y, gam, par, v)``.  Every array is checked against the
+    module's sizes first: the kernels take raw pointers.
+
+    On first use each binds the compiled entry point of its loop and the
+    kernels' addresses, so a call costs a few microseconds: through the
+    dispatcher, typing the first-class arguments alone took 20 us a call."""
+    hpow = _f1(mod.HPOW)
+    n, nd, ncond, nin, npar, nout = (int(getattr(mod, k)) for k in ("N", "ND", "NCOND", "NIN", "NPAR", "NOUT"))
+    bound: dict = {}
+    kinds = {"_resjac_p": "RESJAC", "_newton_p": "NEWTON", "_blk_p": "BLOCK"}
+
+    def bind(name, *kernels):
+        if name not in bound:
+            generic = name if name in generic_loops().SIGNATURES else "call_pointwise" if name.startswith("call_") else "pointwise_run"
+            disp = loop(generic)
+            sig = generic_loops().SIGNATURES[generic]
+            entry = disp.overloads[sig.args].entry_point
+            bound[name] = entry, [_first_class(mod, k, getattr(generic_loops(), kinds.get(k, "POINTWISE"))) for k in kernels]
+        return bound[name]
+
+    def rows(Y, width, what):
+        if _out(Y, _F8, 2, what).shape[1] != width:
+            raise ValueError(f"{what} has {Y.shape[1]} columns; the kernels need {width}")
+        return Y
+
+    def status(Y, info, finfo, stats):
+        return rows(Y, n, "Y"), _out(info, _I8, 1, "info"), _out(finfo, _F8, 1, "finfo"), _out(stats, _I8, 1, "stats")
+
+    def inputs(gam, par, npts):
+        gam, par = _sized(gam, nin, "gam"), _sized(par, npar, "par")
+        if gam.ndim != 2 or gam.shape[0] < npts:
+            raise ValueError(f"gam must have a row for each of the {npts} points")
+        return gam, par
+
+    def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
+        run, (rj, adm) = bind("bdf_run", "_newton_p", "_adm_p")
+        st = status(Y, info, finfo, stats)
+        run(rj, adm, hpow, nd, ncond, _f1(alpha), float(h), _sized(hist, n, "hist", exact=True), *inputs(gam, par, Y.shape[0]), float(tol), int(maxit), *st)
+
+    def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
+        run, (rj, adm) = bind("radau_run", "_resjac_p", "_adm_p")
+        st = status(Y, info, finfo, stats)
+        gam, par = inputs(gam, par, 3 * Y.shape[0])
+        run(rj, adm, hpow, nd, ncond, float(h), _sized(y0, n, "y0", exact=True), gam, par, _f1(W), _f1(cc), float(tol), int(maxit), *st)
+
+    def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
+        run, (blk, adm) = bind("block_run", "_blk_p", "_adm_p")
+        st = status(Y, info, finfo, stats)
+        ts = _f1(ts)
+        if ts.shape != (Y.shape[0],):
+            raise ValueError(f"ts has shape {ts.shape}; Y has {Y.shape[0]} rows")
+        gam, par = inputs(gam, par, Y.shape[0])
+        run(blk, adm, ncond, int(mod.NBLK), int(mod.BLK_SIZE), mod.BLK_ROWS, mod.BLK_COLS, mod.BLK_LINEAR, ts, gam, par, _sized(y0, n, "y0", exact=True), float(tol), int(maxit), *st)
+
+    def outputs_run(Y, gam, par, O):
+        run, (out,) = bind("outputs_run", "_outputs_p")
+        Y = _sized(Y, n, "Y", exact=True)
+        run(out, Y, *inputs(gam, par, Y.shape[0]), rows(O, nout, "O"))
+
+    def adm_values_run(Y, gam, par, V):
+        run, (adm,) = bind("adm_values_run", "_adm_values_p")
+        Y = _sized(Y, n, "Y", exact=True)
+        run(adm, Y, *inputs(gam, par, Y.shape[0]), rows(V, ncond, "V"))
+
+    def point(y, gam, par):
+        return _sized(y, n, "y"), _sized(gam, nin, "gam"), _sized(par, npar, "par")
+
+    def _resjac(y, yp, gam, par, r, Jy, Jyp):
+        call, (rj,) = bind("call_resjac", "_resjac_p")
+        y, gam, par = point(y, gam, par)
+        for a, shape, what in ((r, (n,), "r"), (Jy, (n, n), "Jy"), (Jyp, (n, nd), "Jyp")):
+            if _out(a, _F8, len(shape), what).shape != shape:
+                raise ValueError(f"{what} has shape {a.shape}; the kernels need {shape}")
+        return call(rj, y, _sized(yp, nd, "yp"), gam, par, r, Jy, Jyp)
+
+    def pointwise(name, size):
+        def kernel(y, gam, par, out):
+            call, (k,) = bind("call_" + name, name + "_p")
+            if _out(out, _F8, 1, "out").size < size:
+                raise ValueError(f"out has {out.size} entries; the kernel writes {size}")
+            return call(k, *point(y, gam, par), out)
+
+        kernel.__name__ = name
+        return kernel
+
+    mod._resjac = _resjac
+    mod._outputs = pointwise("_outputs", nout)
+    mod._adm_values = pointwise("_adm_values", ncond)
+    mod._adm = pointwise("_adm", ncond)
+    for f in (bdf_run, radau_run, block_run, outputs_run, adm_values_run):
+        f.__doc__ = f"``{f.__name__}`` of :mod:`servodae.codegen.loops` with the kernels of this module."
+        setattr(mod, f.__name__, f)

@@ -55,6 +55,26 @@ def main() -> None:
         per[name] = (w4, c4, w8, c8)
         cells = [f"{w * 1e3:6.1f} ({c * 1e3:6.1f})" for w, c in ((w4, c4), (w8, c8), (w4 / 5, c4 / 5), (w8 / 9, c8 / 9))]
         print(f"{name:34s} " + " ".join(f"{x:>15s}" for x in cells) + f" {w8 / 9 / (w4 / 5):4.2f} ({c8 / 9 / (c4 / 5):4.2f})")
+    # SciPy's PPoly on the same path: one PPoly per derivative order (its
+    # derivative() objects built once, outside the timing), evaluated and
+    # stacked into the solvers' layout -- what servodae would do without its
+    # compiled kernel.  The kernel stays only because it measures faster.
+    print("\nagainst scipy.interpolate.PPoly on the same path (order 4, solvers' layout); wall (CPU) time in ms")
+    for name, path in paths.items():
+        pps = [path.to_ppoly()]
+        for _ in range(4):
+            pps.append(pps[-1].derivative())
+        out = np.empty((t.size, 10))
+
+        def scipy_jets(pps=pps, out=out):
+            for j, pp in enumerate(pps):
+                out[:, 2 * j : 2 * j + 2] = pp(t)
+            return out
+
+        assert np.allclose(scipy_jets(), path.jets(t, 4), rtol=1e-9, atol=1e-9)
+        ws, cs = best_time(scipy_jets, args.repeat)
+        w4, c4 = per[name][:2]
+        print(f"{name:34s} PPoly {ws * 1e3:6.1f} ({cs * 1e3:6.1f})  servodae {w4 * 1e3:6.1f} ({c4 * 1e3:6.1f})  ratio {ws / w4:5.2f} ({cs / c4:5.2f})")
     crane, chain = per["poly9 (seed, 1 piece, deg 9)"], per["rest_order=8 (8 pieces, deg 17)"]
     print(
         f"\nthe reference of a 4-mass chain (rest_order=8, order 8) costs {chain[2] / crane[0]:.2f}x "

@@ -51,7 +51,7 @@ from .symbolic import DAE, Equation, derivative, diff_t, symbol
 from .problems import Condition, CraneProblem, ServoProblem, lagrange_equations
 from .problems.crane import NoConditionsWarning, rope_conditions
 from .problems.mechanics import from_mechanics
-from .trajectories import PiecewisePolynomial, Trajectory, from_samples, rest_to_rest, waypoint_path
+from .trajectories import PiecewisePolynomial, Trajectory, derivative_path, from_samples, rest_to_rest, waypoint_path
 
 # reductions
 from .reductions import (
@@ -116,6 +116,7 @@ __all__ = [
     "Trajectory",
     "PiecewisePolynomial",
     "rest_to_rest",
+    "derivative_path",
     "waypoint_path",
     "from_samples",
     # reductions

@@ -13,8 +13,12 @@ differentiated coefficients, never from finite differences
   (:mod:`.waypoints`);
 * :func:`from_samples` -- from samples that determine the derivatives
   needed (:mod:`.samples`);
+* :func:`derivative_path` -- prescribed derivatives at the waypoints
+  (SciPy's ``BPoly.from_derivatives``);
 * :class:`PiecewisePolynomial` -- the common representation, which measures
-  its own smoothness (:mod:`.polynomial`);
+  its own smoothness (:mod:`.polynomial`) and converts to and from SciPy's
+  ``PPoly`` (``to_ppoly``, ``from_ppoly``: roots, integrals, and any path a
+  user already has as a SciPy piecewise polynomial);
 * :class:`Trajectory` -- the contract a new trajectory keeps (:mod:`.base`).
 
 The rule for a problem of relative degree ``rho``:
@@ -36,6 +40,17 @@ from .base import ANALYTIC, Trajectory
 from .polynomial import PiecewisePolynomial
 from .profiles import poly9_profile, rest_to_rest, smoothstep_profile, three_phase_profile
 from .samples import from_samples
-from .waypoints import waypoint_path
+from .waypoints import derivative_path, waypoint_path
 
-__all__ = ["ANALYTIC", "PiecewisePolynomial", "Trajectory", "from_samples", "poly9_profile", "rest_to_rest", "smoothstep_profile", "three_phase_profile", "waypoint_path"]
+__all__ = [
+    "ANALYTIC",
+    "PiecewisePolynomial",
+    "Trajectory",
+    "derivative_path",
+    "from_samples",
+    "poly9_profile",
+    "rest_to_rest",
+    "smoothstep_profile",
+    "three_phase_profile",
+    "waypoint_path",
+]

@@ -124,7 +124,9 @@ class PiecewisePolynomial(Trajectory):
     def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
         """As :meth:`Trajectory.jets`; inside ``[t0, tf]`` a compiled Horner
         loop writes the solvers' layout directly (the reference jets were the
-        largest cost of the flat reference on long grids).  Any ``order``:
+        largest cost of the flat reference on long grids; against SciPy's
+        ``PPoly`` and its ``derivative()`` on the same path it is 1.7x to 3.7x
+        faster, ``bench/trajectory_jets.py``).  Any ``order``:
         the columns of derivatives above :attr:`degree` are exact zeros."""
         order = _check_order(order)
         times = np.atleast_1d(np.asarray(t, dtype=float))
@@ -177,6 +179,62 @@ class PiecewisePolynomial(Trajectory):
         if inner.size:
             path._cap_smoothness(k - int(np.unique(inner, return_counts=True)[1].max()))
         return path
+
+    @classmethod
+    def from_ppoly(cls, pp, *, exact: bool = False) -> PiecewisePolynomial:
+        """A path from SciPy's piecewise polynomial.
+
+        Parameters
+        ----------
+        pp : scipy.interpolate.PPoly or scipy.interpolate.BPoly
+            Coefficients ``c`` of shape ``(degree+1, n)`` (scalar) or
+            ``(degree+1, n, dim)``; a ``BPoly`` (Bernstein basis, e.g. from
+            :meth:`BPoly.from_derivatives`) is converted to the power basis
+            first.
+        exact : bool, optional
+            As in :class:`PiecewisePolynomial`.
+
+        Examples
+        --------
+        >>> from scipy.interpolate import BPoly
+        >>> bp = BPoly.from_derivatives([0.0, 2.0], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])  # C^2, at rest to order 2
+        >>> path = PiecewisePolynomial.from_ppoly(bp)
+        >>> path.degree, path.rest_start, float(path(1.0)[0])
+        (5, 2, 0.5)
+        """
+        from scipy.interpolate import BPoly, PPoly
+
+        if isinstance(pp, BPoly):
+            pp = PPoly.from_bernstein_basis(pp)
+        if not isinstance(pp, PPoly):
+            raise ParameterError(f"from_ppoly needs a scipy.interpolate.PPoly or BPoly, got {type(pp).__name__}")
+        c = np.asarray(pp.c, dtype=float)
+        if c.ndim == 2:
+            c = c[:, :, None]
+        if c.ndim != 3:
+            raise DimensionError(f"PPoly coefficients must have shape (degree+1, n) or (degree+1, n, dim), got {pp.c.shape}")
+        x = np.asarray(pp.x, dtype=float)
+        if x.size >= 2 and x[0] > x[-1]:
+            raise ParameterError("the PPoly's breakpoints decrease; servodae paths run forward in time")
+        # PPoly: sum_m c[m, k] (t - x_k)^(degree - m); here ascending powers per piece
+        return cls(x, c[::-1].transpose(1, 2, 0), exact=exact)
+
+    def to_ppoly(self):
+        """The same path as a :class:`scipy.interpolate.PPoly` (coefficients
+        of shape ``(degree+1, n, dim)``): its ``roots``, ``solve``,
+        ``integrate`` and ``derivative`` apply.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> path = PiecewisePolynomial([0.0, 1.0, 2.0], [[[0.0, 1.0]], [[1.0, 2.0]]])
+        >>> pp = path.to_ppoly()
+        >>> float(pp(1.5)[0]), float(pp.derivative()(1.5)[0])
+        (2.0, 2.0)
+        """
+        from scipy.interpolate import PPoly
+
+        return PPoly(self._derivs[0].transpose(2, 0, 1)[::-1].copy(), self._breaks.copy(), extrapolate=True)
 
     @property
     def breakpoints(self) -> NDArray[np.float64]:

@@ -10,7 +10,7 @@ from ..errors import ParameterError
 from .base import _as_grid, _as_samples, _check_order
 from .polynomial import PiecewisePolynomial
 
-__all__ = ["waypoint_path"]
+__all__ = ["waypoint_path", "derivative_path"]
 
 
 def waypoint_path(
@@ -79,3 +79,57 @@ def waypoint_path(
     spline = make_interp_spline(grid, points - offset, k=2 * continuity + 1, bc_type=(rest, rest))
     path = PiecewisePolynomial.from_bspline(spline, pieces=1 if continuity <= 4 else continuity)
     return path._shifted(offset)
+
+
+def derivative_path(times: ArrayLike, derivatives) -> PiecewisePolynomial:
+    """Path with prescribed derivatives at its waypoints (Hermite interpolation).
+
+    On each interval the polynomial of least degree that takes the given
+    value and derivatives at both ends, in Bernstein form
+    (:meth:`scipy.interpolate.BPoly.from_derivatives`), converted to a
+    :class:`PiecewisePolynomial` (:meth:`~PiecewisePolynomial.from_ppoly`).
+    With ``k`` derivatives given at every waypoint the path is ``C^k``; with
+    derivatives 1..k zero at the ends it is at rest to order ``k`` there, as
+    ``rest_to_rest`` is.
+
+    Parameters
+    ----------
+    times : array_like, shape (K,)
+        Strictly increasing waypoint times, ``K >= 2``.
+    derivatives : sequence of K array_like, each of shape (r_i, dim) or (r_i,)
+        At waypoint ``i``: the position and its first ``r_i - 1``
+        derivatives (a 1-D row for a scalar path).
+
+    Returns
+    -------
+    PiecewisePolynomial
+
+    Raises
+    ------
+    DimensionError
+        If the number of rows of ``derivatives`` is not ``K`` or the
+        components differ between waypoints.
+
+    Examples
+    --------
+    Through (0, 0) at rest, (1, 1) with speed 1, (2, 3) at rest, C^1:
+
+    >>> path = derivative_path([0.0, 1.0, 2.0], [[0.0, 0.0], [1.0, 1.0], [3.0, 0.0]])
+    >>> path.smoothness >= 1, path.jets([1.0], 1).tolist()
+    (True, [[1.0, 1.0]])
+    """
+    from ..errors import DimensionError
+
+    grid = _as_grid(times, "times", minimum=2)
+    rows = [np.asarray(d, dtype=float) for d in derivatives]
+    if len(rows) != grid.size:
+        raise DimensionError(f"derivatives must give one row per waypoint ({grid.size}), got {len(rows)}")
+    rows = [r[:, None] if r.ndim == 1 else r for r in rows]
+    dims = {r.shape[1] for r in rows}
+    if len(dims) != 1 or any(r.ndim != 2 or r.shape[0] < 1 for r in rows):
+        raise DimensionError(f"every waypoint needs an array (derivatives, dim) of the same dim, got shapes {[r.shape for r in rows]}")
+    if not all(np.all(np.isfinite(r)) for r in rows):
+        raise ParameterError("derivatives contain NaN or inf; give finite values")
+    from scipy.interpolate import BPoly
+
+    return PiecewisePolynomial.from_ppoly(BPoly.from_derivatives(grid, rows))

@@ -65,11 +65,10 @@ def test_parameter_sweep_is_solve_bit_for_bit(rotary):
         sol = servodae.solve(rotary.with_params(m=par["m"], J_b=par["J_b"]), "be-redundant", dt=0.5)
         for n in res.values:
             np.testing.assert_array_equal(res.values[n][k], sol[n])
-    from servodae.formulations import formulation
-    from servodae.studies.sweep import _nogil_module
+    from servodae.codegen.kernels import loop
 
-    view = _nogil_module(formulation(rotary, "redundant").kernels)
-    assert all(getattr(view, n).targetoptions.get("nogil") for n in ("bdf_run", "radau_run", "block_run"))  # threads run in parallel
+    # threads run in parallel: the shared compiled loops release the GIL
+    assert all(loop(n).targetoptions.get("nogil") for n in ("bdf_run", "radau_run", "block_run", "pointwise_run"))
     one = sweep(rotary, "be-redundant", 0.5, params={"m": [80.0, 170.0], "J_b": [300.0, 600.0]}, workers=1)
     for n in res.values:  # threads and chunks do not change a number
         np.testing.assert_array_equal(res.values[n], one.values[n])

@@ -65,6 +65,7 @@ import pickle
 import shutil
 import sys
 import tempfile
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -554,6 +555,8 @@ _TEMPLATE = Path(__file__).with_name("loops.py")
 #: The imported loop module per cache directory, and its compiled loops by name.
 _GENERIC: dict[Path, object] = {}
 _COMPILED: dict[tuple[Path, str], object] = {}
+#: Threads of a sweep import and bind the loops at the same time.
+_LOOP_LOCK = threading.RLock()
 
 
 def generic_loops():
@@ -562,21 +565,26 @@ def generic_loops():
     (written when missing or damaged), so that Numba caches the loops
     beside the kernels, once per cache directory."""
     d = cache_dir()
-    if d not in _GENERIC:
-        text = _TEMPLATE.read_text()
-        tag = hashlib.sha256(text.encode()).hexdigest()[:16]
-        path = d / f"loops_{tag}.py"
-        if not (path.exists() and _check_entry(path)):
-            write_text(path, _sealed(text))
-        modname = f"servodae_loops_{tag}"
-        spec = importlib.util.spec_from_file_location(modname, path)
-        mod = importlib.util.module_from_spec(spec)
-        code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
-        sys.modules[modname] = mod
-        exec(code, mod.__dict__)
-        _check_numba_files(path)
-        _GENERIC[d] = mod
+    with _LOOP_LOCK:
+        if d not in _GENERIC:
+            _GENERIC[d] = _import_loops(d)
     return _GENERIC[d]
+
+
+def _import_loops(d: Path):
+    text = _TEMPLATE.read_text()
+    tag = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = d / f"loops_{tag}.py"
+    if not (path.exists() and _check_entry(path)):
+        write_text(path, _sealed(text))
+    modname = f"servodae_loops_{tag}"
+    spec = importlib.util.spec_from_file_location(modname, path)
+    mod = importlib.util.module_from_spec(spec)
+    code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
+    sys.modules[modname] = mod
+    exec(code, mod.__dict__)
+    _check_numba_files(path)
+    return mod
 
 
 def loop(name: str):
@@ -585,11 +593,12 @@ def loop(name: str):
     argument can make Numba specialise it again."""
     mod = generic_loops()
     k = (Path(mod.__file__), name)
-    if k not in _COMPILED:
-        disp = getattr(mod, name)
-        disp.compile(mod.SIGNATURES[name])
-        disp.disable_compile()
-        _COMPILED[k] = disp
+    with _LOOP_LOCK:
+        if k not in _COMPILED:
+            disp = getattr(mod, name)
+            disp.compile(mod.SIGNATURES[name])
+            disp.disable_compile()
+            _COMPILED[k] = disp
     return _COMPILED[k]
 
 

@@ -163,7 +163,7 @@ def _worst(r):
     return k
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def bdf_run(_newton, _adm, HPOW, ND, NCOND, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
     """Fixed-step BDF (backward Euler for ``len(alpha) == 2``).
 
@@ -257,7 +257,7 @@ def bdf_run(_newton, _adm, HPOW, ND, NCOND, alpha, h, hist, gam, par, tol, maxit
             Y[n, i] = y[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def radau_run(_resjac, _adm, HPOW, ND, NCOND, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
     """3-stage Radau IIA, ``Y_i' = (1/h) sum_j W_ij (Y_j - y_n)`` with
     ``W = A^-1``; stiffly accurate, ``y_{n+1} = Y_3``.  ``gam[3n + i]`` holds
@@ -349,7 +349,7 @@ def radau_run(_resjac, _adm, HPOW, ND, NCOND, h, y0, gam, par, W, cc, tol, maxit
         have_prev = True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def pointwise_run(kernel, Y, gam, par, O):
     """``kernel(Y[n], gam[n], par, O[n])`` at every point: the derived
     outputs (multipliers, load coordinates, ...) or the values of the

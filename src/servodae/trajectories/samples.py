@@ -64,6 +64,7 @@ def from_samples(
     with the bound ``2 e`` on each derivative (:attr:`error_bound`).
 
     It is accepted only if, for every ``j <= m`` and component ``i``,
+    ::
 
         error_bound[j, i] <= rtol * max_t |S^(j)_i| + 1e3 eps max|y_i| (k M / T)^j
 

@@ -1,28 +1,21 @@
 """The double-pendulum crane (hook and load on two ropes; index 7) solved:
-the exact controls drive the model along the path (forward check), and
+the exact controls drive the load along the path (forward check), and
 backward Euler on the index-3 round converges to them with order 1.
 
 Its exact inverse is large (the second hidden constraint has about 1,700
-operations, its second derivative 22,000), so its kernels take minutes to
-compile on a cold cache: the test runs where they are cached, or when
-``SERVODAE_SLOW=1`` asks for it; ``servodae reproduce`` (full) measures the
-same numbers in its "Beyond the paper" section.  The symbolic part (index 7
-found, every form with its true index) is always tested, in
-``tests/analysis/test_true_index.py``.
+operations, its second derivative 22,000): on an empty kernel cache this
+file takes about a minute, mostly compiling that kernel.  The symbolic part
+(index 7 found, every form with its true index) is in
+``tests/analysis/test_true_index.py``; ``servodae reproduce`` (full) shows
+the same case in its "Beyond the paper" section.
 """
 
 from __future__ import annotations
-
-import os
 
 import numpy as np
 import pytest
 
 import servodae
-
-pytestmark = pytest.mark.skipif(
-    os.environ.get("SERVODAE_SLOW") != "1", reason="minutes of kernel compilation on a cold cache; set SERVODAE_SLOW=1"
-)
 
 
 @pytest.fixture(scope="module")

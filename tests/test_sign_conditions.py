@@ -4,6 +4,7 @@ crane without declared conditions cannot land on its mirror branch."""
 import warnings
 
 import numpy as np
+import sympy as sp
 import pytest
 
 import servodae
@@ -94,3 +95,13 @@ def test_a_rope_written_with_a_square_root_gives_its_cable_force():
     assert [(c.expr, c.quantity) for c in crane.conditions] == [(3 * lam, "cable force 3*lambda")]
     not_a_root = readme_crane(constraint=sp.sqrt((x - s) ** 2 - z**2) - l, conditions=[servodae.Condition(l, "l", "")])
     assert [c.expr for c in not_a_root.conditions] == [l]  # sqrt of an indefinite form: nothing derived
+
+
+def test_a_square_root_rope_solves_to_the_same_controls():
+    """``sqrt(D) - l = 0`` instead of ``(D - l^2) / 2 = 0``: the same crane, so
+    the same exact controls; its determinant is rational in the radical, and
+    Assumption 1's factors come from its numerator and denominator."""
+    squared = servodae.solve(readme_crane(), "flat", dt=0.05)
+    root = servodae.solve(readme_crane(constraint=sp.sqrt((x - s) ** 2 + z**2) - l), "flat", dt=0.05)
+    for name in ("F_t", "M_w", "s", "l"):
+        np.testing.assert_allclose(root[name], squared[name], rtol=1e-9, atol=1e-9)

@@ -101,7 +101,17 @@ def _vanishing_factors(det: sp.Expr, crane: CraneProblem) -> list[sp.Expr]:
     """The irreducible factors of a determinant that can vanish: those with
     a crane coordinate or a reference jet, other than +-1."""
     jets, p = set(crane.gamma_symbols), set(crane.p)
-    _, factors = sp.factor_list(sp.expand(det))
+    # A constraint with a square root (a rope written sqrt(D) - l) makes the
+    # determinant rational in radicals: the factors of its numerator, and of
+    # its denominator (where the model itself is singular), each as a whole
+    # when SymPy cannot factor it.
+    num, den = sp.fraction(sp.together(sp.expand(det)))
+    factors = []
+    for part in (num, den):
+        try:
+            factors += sp.factor_list(sp.expand(part))[1]
+        except sp.PolynomialError:
+            factors.append((part, 1))
     out = []
     for fac, _mult in factors:
         if not (fac.free_symbols & (jets | p)):

@@ -53,8 +53,11 @@ def test_double_pendulum_index_seven_found_and_reduced(double_pendulum):
     forms = servodae.reductions.servo_forms(double_pendulum)
     assert [f.index for f in forms] == [7, 5, 3, 1]
     assert differentiation_index(double_pendulum, max_index=9) == 7
-    for name in ("minimal", "projection", "minimal-index5"):
+    for name in ("minimal", "projection", "minimal-index5", "index5", "flat"):  # every form that applies
         dae = REDUCTIONS[name].build(double_pendulum)
         assert differentiation_index(dae, max_index=9) == dae.index, (name, dae.name)
     assert REDUCTIONS["minimal"].build(double_pendulum).index == 3
     assert REDUCTIONS["projection"].build(double_pendulum).index == 3
+    for name in ("redundant", "extended", "hessenberg"):  # crane forms: refused for a servo problem
+        with pytest.raises(ModelError):
+            REDUCTIONS[name].check(double_pendulum)

@@ -53,3 +53,18 @@ def test_parse_range(text, values):
     from servodae.cli.sweep import parse_range
 
     assert parse_range(text, "x") == values
+
+
+def test_sweep_without_xarray_is_refused_before_the_solves(tmp_path, monkeypatch, capsys):
+    """``--out`` needs xarray (the ``data`` extra): said in one line before any
+    case is solved, not after them."""
+    import importlib.util
+
+    from servodae.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "xarray" else real(name, *a))
+    assert main(["sweep", "planar", "--param", "m=50:150:3", "--dt", "0.1", "--out", str(tmp_path / "s.nc")]) == 2
+    captured = capsys.readouterr()
+    assert "needs xarray: pip install 'servodae[data]'" in captured.err and "cases x" not in captured.out
+    assert list(tmp_path.iterdir()) == []

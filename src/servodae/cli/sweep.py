@@ -128,6 +128,11 @@ def cmd_sweep(args, cli) -> int:
     cli._check_output(args.out, "--out", (".nc",))
     cli._check_output(args.plot, "--plot", (".png", ".svg", ".pdf"))
     cli._check_distinct(("--out", args.out), ("--plot", args.plot))
+    if args.out is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("xarray") is None:  # before the solves, not after them
+            raise cli.UserError("--out writes the study as a netCDF Dataset, which needs xarray: pip install 'servodae[data]'")
     if args.out is None and args.plot is None:
         print("(use --out FILE.nc to save the study, --plot FILE.png for its figure)")
     names = [n for n, _ in args.param]

@@ -45,6 +45,8 @@ constraints through optimal control", Multibody Syst. Dyn. 40, 2017).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import sympy as sp
 
@@ -141,7 +143,12 @@ def _rounds(servo: ServoProblem) -> list[DAE]:
     else:  # pragma: no cover - every round adds a constraint, at most f
         raise ModelError(f"{servo.name}: no index-1 form after {f} minimal extensions")
     R = len(forms) - 1
-    return [dae.replace(index=2 * (R - k) + 1) for k, dae in enumerate(forms)]
+    out = []
+    for k, dae in enumerate(forms):
+        index = 2 * (R - k) + 1
+        # the names of (23) and (21) say index 5 and 3, the cranes' case: say the true one
+        out.append(dae.replace(index=index, name=re.sub(r"index-\d+ form", f"index-{index} form", dae.name)))
+    return out
 
 
 def _hidden_constraint(servo: ServoProblem, dae: DAE, rnd: int):

@@ -2,15 +2,8 @@
 
 The computation itself (derivative array, truncated Taylor arithmetic on a
 random path) is :func:`servodae.symbolic.index.dae_index`; here a problem
-stands for its unreduced form.
-
-References
-----------
-Seed paper, Remark 2 (index 5 of (2a)-(2c)), Proposition 1 (index 3 of the
-minimally extended forms), Sect. 3.3 (index 1 of (13a)-(13d)).
-K. E. Brenan, S. L. Campbell, L. R. Petzold, *Numerical Solution of
-Initial-Value Problems in Differential-Algebraic Equations*, SIAM 1996,
-Sect. 2.2 (derivative array, 1-fullness).
+stands for its unreduced form.  References: those of
+:mod:`servodae.symbolic.index`.
 """
 
 from __future__ import annotations

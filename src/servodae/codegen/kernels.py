@@ -535,15 +535,21 @@ def load_kernels(key: str, output_names, condition_names) -> Kernels:
     return _import(key, path, output_names, condition_names)
 
 
-def _import(key: str, path: Path, output_names, condition_names) -> Kernels:
-    modname = f"servodae_kernels_{key}"
+def _exec_module(modname: str, path: Path):
+    """Import a sealed cache file as module ``modname``: compiled from the
+    checked source, not through a .pyc (which is not checked); then its
+    Numba cache files are checked (their data refers to the module)."""
     spec = importlib.util.spec_from_file_location(modname, path)
     mod = importlib.util.module_from_spec(spec)
-    # compiled from the checked source, not through a .pyc (which is not checked)
     code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
     sys.modules[modname] = mod
     exec(code, mod.__dict__)
-    _check_numba_files(path)  # their data refers to the module: import it first
+    _check_numba_files(path)
+    return mod
+
+
+def _import(key: str, path: Path, output_names, condition_names) -> Kernels:
+    mod = _exec_module(f"servodae_kernels_{key}", path)
     _attach_loops(mod)
     k = Kernels(mod, mod.N, mod.ND, tuple(output_names), tuple(condition_names), path, key)
     _LOADED[key] = k
@@ -577,14 +583,7 @@ def _import_loops(d: Path):
     path = d / f"loops_{tag}.py"
     if not (path.exists() and _check_entry(path)):
         write_text(path, _sealed(text))
-    modname = f"servodae_loops_{tag}"
-    spec = importlib.util.spec_from_file_location(modname, path)
-    mod = importlib.util.module_from_spec(spec)
-    code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
-    sys.modules[modname] = mod
-    exec(code, mod.__dict__)
-    _check_numba_files(path)
-    return mod
+    return _exec_module(f"servodae_loops_{tag}", path)
 
 
 def loop(name: str):

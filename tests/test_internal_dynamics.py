@@ -75,3 +75,29 @@ def test_analyze_reports_the_internal_dynamics_and_their_stability(crane):
     assert "internal dynamics (Remark 6, a = 2 < n - a = 3): y, y_dot" in text
     assert "stable along the reference (minimum phase): largest real part of the eigenvalues -2 1/s" in text
     assert "unstable (non-minimum phase)" in servodae.analyze(absorber_crane(c_a=-20.0))
+
+
+def test_an_equidistant_grid_is_integrated_in_one_call_with_the_same_values(crane):
+    """A solution's grid goes through one compiled call; any other grid one
+    call per interval: the two agree to round-off at the common times."""
+    t = np.linspace(0.0, 4.0, 41)
+    uneven = t.copy()
+    uneven[7] += 0.013
+    _, Y, _ = InternalDynamicsReference(crane).solve(t)
+    _, Yu, _ = InternalDynamicsReference(crane).solve(uneven)
+    keep = np.arange(t.size) != 7
+    assert np.max(np.abs(Y[keep] - Yu[keep])) <= 1e-12 * np.max(np.abs(Y))
+
+
+def test_a_grid_asked_for_again_is_not_integrated_again(crane, monkeypatch):
+    t = np.linspace(0.0, 4.0, 23)
+    first = InternalDynamicsReference(crane)(t)
+    monkeypatch.setattr(InternalDynamicsReference, "_radau", lambda self, t, y0: 1 / 0)
+    again = InternalDynamicsReference(crane)(t)
+    assert all(np.array_equal(first[k], again[k]) for k in first)
+    again["F_t"][:] = 0.0  # the caller's copy: the kept one stays
+    assert np.array_equal(InternalDynamicsReference(crane)(t)["F_t"], first["F_t"])
+    with pytest.raises(ZeroDivisionError):  # another grid, another parameter set: integrated
+        InternalDynamicsReference(crane)(t[:-1])
+    with pytest.raises(ZeroDivisionError):
+        InternalDynamicsReference(crane.with_params(m=1.1 * crane.params[servodae.symbol("m")]))(t)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 
+from servodae import cachedir
 from servodae.codegen import kernels
 
 SCRIPT = textwrap.dedent(
@@ -50,8 +51,9 @@ RESIDUAL = "[0.0, 0.0, 0.25]"
 STEPPED = RESIDUAL + "\n0 [0.01, 0.04]"
 
 
-def _run(cache: Path, loop: bool = True) -> subprocess.CompletedProcess:
-    env = dict(os.environ, SERVODAE_CACHE=str(cache))
+def _run(cache: Path, loop: bool = True, loops: Path | None = None) -> subprocess.CompletedProcess:
+    # the loops beside the kernels (unless told), so that their damage is tested with the kernels'
+    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(loops or cache))
     script = f"LOOP = {loop}\n" + SCRIPT
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
 
@@ -113,17 +115,33 @@ def test_two_models_share_one_compiled_loop(seeded, tmp_path):
     shutil.copytree(seeded, cache)
     before = {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")}
     other = SCRIPT.replace('"pushed mass"', '"pushed mass, another model"')
-    env = dict(os.environ, SERVODAE_CACHE=str(cache))
+    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(cache))
     res = subprocess.run([sys.executable, "-c", "LOOP = True\n" + other], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert len(list(cache.glob("k_*.py"))) == 2
     assert {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")} == before
 
 
+def test_a_new_kernel_cache_finds_the_loops_of_the_machine_compiled(seeded, tmp_path):
+    """The loops are compiled once per machine: a second, empty kernel cache
+    gets the model's kernels and no loop file, and the loop files stay as
+    they were."""
+    loops = tmp_path / "loops"
+    shutil.copytree(seeded, loops)
+    for f in [*loops.glob("k_*.py"), *(loops / "__pycache__").glob("k_*")]:
+        f.unlink()
+    before = {p.name: p.read_bytes() for p in (loops / "__pycache__").glob("loops_*")}
+    fresh = tmp_path / "fresh"
+    res = _run(fresh, loops=loops)
+    assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
+    assert list(fresh.glob("k_*.py")) and not list(fresh.glob("loops_*")) and not list((fresh / "__pycache__").glob("loops_*"))
+    assert {p.name: p.read_bytes() for p in (loops / "__pycache__").glob("loops_*")} == before
+
+
 # -- the cache directory ------------------------------------------------------------------
 @pytest.fixture
 def fresh_cache_dirs(monkeypatch):
-    monkeypatch.setattr(kernels, "_CACHE_DIRS", {})
+    monkeypatch.setattr(cachedir, "_CACHE_DIRS", {})
 
 
 def test_a_cache_that_cannot_be_created_falls_back_with_a_warning(tmp_path, monkeypatch, fresh_cache_dirs):

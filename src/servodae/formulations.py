@@ -12,10 +12,8 @@ DAEs that do not come from a crane.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import warnings
-from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
@@ -27,6 +25,7 @@ from .errors import ModelError
 from .problems import ServoProblem
 from .reductions import REDUCTIONS, crane_blocks, get_reduction
 from .symbolic import DAE, derivative, symbol
+from .symbolic.store import model_key
 
 __all__ = ["Formulation", "formulation"]
 
@@ -44,32 +43,10 @@ def formulation(problem, name: str) -> "Formulation":
     return cache[name]
 
 
-#: The code a derivation depends on (a change in it invalidates the cache).
-DERIVATION_SOURCES = ("reductions", "problems", "symbolic", "codegen", "formulations.py")
-
-
 def _model_key(crane, form: str) -> str:
-    """Hash of everything a derivation depends on: the symbolic blocks, the
-    names, the values that steer pivoting (initial guess, reference at t0)
-    and the source of the derivation code."""
-    here = Path(__file__).parent
-    parts = [form, type(crane).__name__, crane.name]
-    if isinstance(crane, ServoProblem):
-        parts += [sp.srepr(e) for e in (crane.M, crane.f, crane.B, crane.s)]
-        parts += [repr([s.name for s in seq]) for seq in (crane.mu, crane.u, crane.gamma, crane.param_symbols)]
-    else:
-        parts += [sp.srepr(e) for e in (crane.M, crane.f, crane.B1, crane.g)]
-        parts += [repr([s.name for s in seq]) for seq in (crane.p, crane.x, crane.u, crane.lam, crane.gamma, crane.param_symbols)]
-    parts += [sp.srepr(c.expr) + c.quantity + c.remedy for c in getattr(crane, "conditions", ())]
-    if getattr(crane, "minimal", None) is not None:
-        parts += [repr([s.name for s in crane.minimal[0]]), sp.srepr(crane.minimal[1]), repr(crane.minimal_split)]
-    parts.append(repr(sorted((k.name, round(v, 12)) for k, v in crane.initial_guess.items())))
-    if crane.reference is not None:
-        parts.append(repr(np.round(crane.reference_jets([crane.reference.t0])[0], 10).tolist()))
-    for sub in DERIVATION_SOURCES:
-        for f in sorted((here / sub).glob("*.py")) if (here / sub).is_dir() else [here / sub]:
-            parts.append(f.read_text())
-    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:20]
+    """Hash of everything the derivation of ``form`` depends on
+    (:func:`servodae.symbolic.store.model_key`)."""
+    return model_key(crane, form)
 
 
 class Formulation:

@@ -231,6 +231,14 @@ def write_text(path, text: str) -> Path:
     return path
 
 
+def write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return path
+
+
 # -- CSV ----------------------------------------------------------------------------------
 def write_csv(target, columns: Mapping[str, Any], *, fmt: str = "%.12g"):
     """Named columns as CSV: a header line of the names, then one line per row.

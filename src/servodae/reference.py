@@ -516,12 +516,27 @@ class InternalDynamicsReference(_Reference):
             return t, Ys[inverse], self.form.jets(t)
         if t[0] < ref.t0:
             raise ValueError(f"the internal-dynamics reference starts at t0 = {ref.t0:g} s")
+        # the same grid is asked for again and again (every errors() of a
+        # solution on it): the integrations of a problem are kept, a few
+        memo = self.crane.cache("_internal_solutions", dict)
+        key = (self.method, self.rtol, self.atol, self.REF_STEPS, repr(sorted((str(k), v) for k, v in self.initial.items())), t.tobytes())
+        if key in memo:
+            Y = memo[key]
+            return t, Y.copy(), self.form.jets(t)
         y0 = self.rest_state()
         Y = self._scipy(t, y0) if self.method == "scipy" else self._radau(t, y0)
         gam = self.form.jets(t)
         step = max(1, t.size // 50)
         self.check_stability(t[::step], Y[::step], gam[::step])
+        if t.size <= self.MEMO_POINTS:
+            while len(memo) >= self.MEMO_ENTRIES:
+                memo.pop(next(iter(memo)))
+            memo[key] = Y.copy()
         return t, Y, gam
+
+    #: Integrations kept per problem, and the longest grid kept.
+    MEMO_ENTRIES = 16
+    MEMO_POINTS = 100_000
 
     #: Steps of the Radau IIA reference per maneuver (at least): its error,
     #: O(h^5) in every component of an index-1 DAE, is then at round-off.
@@ -539,6 +554,22 @@ class InternalDynamicsReference(_Reference):
         integ, stats = RadauIIA(), RunStats()
         Y = np.empty((t.size, self.form.n))
         y, a = y0, ref.t0
+        d = np.diff(t)
+        if t.size > 2 and np.all(np.abs(d - d[0]) <= 1e-9 * d[0]):
+            # an equidistant grid (every solution's): m steps per interval,
+            # all in one compiled call, landing on every requested time (a
+            # call per interval cost 90 us, 1 s per reference of the absorber)
+            if t[0] > a:
+                m = int(np.ceil((t[0] - a) / h - 1e-9))
+                y = radau_steps(integ, self.form, np.linspace(a, t[0], m + 1), y, stats)[-1]
+            m = int(np.ceil(d[0] / h - 1e-9))
+            fine = np.empty((t.size - 1) * m + 1)
+            fine[::m] = t
+            for j in range(1, m):
+                fine[j::m] = t[:-1] + d * (j / m)
+            Y[0] = y
+            Y[1:] = radau_steps(integ, self.form, fine, y, stats)[m - 1 :: m]
+            return Y
         for k, b in enumerate(t):
             if b > a:
                 m = int(np.ceil((b - a) / h - 1e-9))

@@ -669,8 +669,6 @@ def control_errors(solution, interpolation: str | None = None, per_interval: int
     E. Hairer, G. Wanner, *Solving Ordinary Differential Equations II*,
     Sect. IV.5 (the continuous extension of a collocation method).
     """
-    from scipy.interpolate import make_interp_spline
-
     from .reference import exact_reference
 
     problem = solution.problem
@@ -697,6 +695,8 @@ def control_errors(solution, interpolation: str | None = None, per_interval: int
     else:
         k = min(_SPLINE_DEGREE.get(kind, 5), t.size - 1)
         label = _DEGREE_NAMES[k]
+        from scipy.interpolate import make_interp_spline  # SciPy only for splines: its import is a third of a cached solve
+
         Uh = make_interp_spline(t, U, k=k)(times)
     ref = (getattr(solution, "_exact", None) or exact_reference(problem))(times)
     between = {n: float(np.max(np.abs(Uh[:, i] - ref[n]))) for i, n in enumerate(names)}

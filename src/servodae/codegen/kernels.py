@@ -56,15 +56,11 @@ by a private temporary one, with a warning that says what to set.
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import hashlib
 import importlib.util
-import os
 import pickle
-import shutil
 import sys
-import tempfile
 import threading
 import time
 import warnings
@@ -76,15 +72,13 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ..io import TEMP_MARK, write_text
+from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (CacheWarning: re-exported)
+from ..cachedir import damage as _damage, sealed as _sealed
+from ..io import write_text
 from ..symbolic import DAE
 from ..symbolic import derivative, order_of, symbol
 
 __all__ = ["Kernels", "compile_dae", "cache_dir", "CacheWarning"]
-
-
-class CacheWarning(RuntimeWarning):
-    """The kernel cache was repaired or replaced (the run goes on)."""
 
 
 _VERSION = "1"
@@ -108,73 +102,6 @@ class _Printer(PythonCodePrinter):
 
     def _print_Rational(self, expr):
         return f"({float(expr.p)}/{float(expr.q)})"
-
-
-#: Configured cache directory -> the directory used (itself, or a fallback).
-_CACHE_DIRS: dict[Path, Path] = {}
-
-
-def cache_dir() -> Path:
-    """Where generated kernels live: ``$SERVODAE_CACHE`` or ``~/.cache/servodae``.
-
-    When that directory cannot be created or written, a private temporary
-    directory is used for the rest of the process (removed at exit), with a
-    :class:`CacheWarning` naming the directory and ``SERVODAE_CACHE``.
-    """
-    configured = Path(os.environ.get("SERVODAE_CACHE") or Path.home() / ".cache" / "servodae")
-    if configured not in _CACHE_DIRS:
-        problem = _unwritable(configured)
-        if problem is None:
-            _CACHE_DIRS[configured] = configured
-        else:
-            fallback = Path(tempfile.mkdtemp(prefix="servodae-cache-"))
-            atexit.register(shutil.rmtree, fallback, True)
-            warnings.warn(
-                f"kernel cache {configured} {problem}; using {fallback} for this run (compiled again each run): "
-                "set SERVODAE_CACHE to a writable directory",
-                CacheWarning,
-                stacklevel=2,
-            )
-            _CACHE_DIRS[configured] = fallback
-    return _CACHE_DIRS[configured]
-
-
-def _unwritable(d: Path) -> str | None:
-    """Why files cannot be created in ``d``, or ``None``."""
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        return f"cannot be created ({e.strerror})"
-    try:
-        # named like servodae's temporaries, so that a killed probe is swept up
-        fd, name = tempfile.mkstemp(dir=d, prefix=f".probe{TEMP_MARK}{os.getpid()}-", suffix=".tmp")
-    except OSError as e:
-        return f"is not writable ({e.strerror})"
-    os.close(fd)
-    os.unlink(name)
-    return None
-
-
-#: The last line of a generated module, before the SHA-256 of the text above it.
-_SEAL = "# end of servodae kernel module, sha256 "
-
-
-def _sealed(text: str) -> str:
-    return f"{text}{_SEAL}{hashlib.sha256(text.encode()).hexdigest()}\n"
-
-
-def _damage(path: Path) -> str | None:
-    """What is wrong with the cached module ``path``, or ``None``."""
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        return f"unreadable: {e.strerror}"
-    i = data.rfind(_SEAL.encode())
-    if i < 0:
-        return "empty" if not data.strip() else "truncated: no end line"
-    if data[i + len(_SEAL):].strip().decode(errors="replace") != hashlib.sha256(data[:i]).hexdigest():
-        return "its content does not match its SHA-256"
-    return None
 
 
 def _numba_files(path: Path) -> list[Path]:
@@ -567,10 +494,10 @@ _LOOP_LOCK = threading.RLock()
 
 def generic_loops():
     """The module of the shared loops (:mod:`servodae.codegen.loops`),
-    imported from its sealed copy ``loops_<sha>.py`` in :func:`cache_dir`
-    (written when missing or damaged), so that Numba caches the loops
-    beside the kernels, once per cache directory."""
-    d = cache_dir()
+    imported from its sealed copy ``loops_<sha>.py`` in
+    :func:`~servodae.cachedir.loops_dir` (written when missing or damaged),
+    so that Numba compiles and caches the loops once per machine."""
+    d = loops_dir()
     with _LOOP_LOCK:
         if d not in _GENERIC:
             _GENERIC[d] = _import_loops(d)

@@ -5,10 +5,11 @@ Numba first-class functions (``types.FunctionType``) and the model's sizes
 and tables as arguments, and each is compiled once, for the one signature
 in :data:`SIGNATURES`, and cached on disk (``cache=True``): a new model or
 form costs the compilation of its own kernels only.  This file is copied,
-sealed like a kernel module, into the kernel cache
-(:func:`servodae.codegen.kernels.generic_loops`), so its Numba files live
-beside the kernels', are checked and healed the same way, and follow
-``SERVODAE_CACHE`` (with its fallback when that is not writable).
+sealed like a kernel module, into the machine's loop cache
+(:func:`servodae.cachedir.loops_dir`, ``~/.cache/servodae/loops`` or
+``$SERVODAE_LOOPS_CACHE``; :func:`servodae.codegen.kernels.generic_loops`),
+so its Numba files are checked and healed like a kernel's, and a new kernel
+cache (``SERVODAE_CACHE``) finds the loops compiled.
 
 Why first-class functions (measured, ``bench/README.md``): before, the
 loops' source was appended to every generated module so that Numba inlined

@@ -214,6 +214,7 @@ class ProblemBase:
         "_servo_forms",  # servo_forms: minimal extensions down to index 1, pivots at the sample points
         "_projection_blocks_cache",  # projection_blocks: pivots at the sample point, by split
         "_projection_index",  # the computed index of a servo problem's projection form
+        "_internal_solutions",  # the internal-dynamics reference on the grids asked for (a few)
     )
     #: Caches of the symbolic model alone; shared by copies.
     _MODEL_CACHES: tuple[str, ...] = ("_inverse_map_fns",)  # lambdified phi, Dphi, d/dt(Dphi) mu'

@@ -424,7 +424,10 @@ class CraneProblem(ProblemBase):
         for d in derived:
             same = False
             for c in self.declared_conditions:
-                ratio = sp.simplify(c.expr / d.expr)
+                # cancel, not simplify: a constant ratio of two rational
+                # functions (in any generators) is found by cancel, and
+                # simplify imports sympy.physics (0.2 s on every model build)
+                ratio = sp.cancel(sp.together(c.expr / d.expr))
                 if ratio.is_number and ratio.is_positive:
                     same = True
                     break

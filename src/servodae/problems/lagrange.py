@@ -56,6 +56,9 @@ def _input_matrix(generalized_forces, coords, driven, u, params) -> sp.Matrix:
     names.update({str(k): symbol(str(k)) for k in (params or {})})
     Q = _real(_column([sp.sympify(e, locals=names) for e in generalized_forces], len(driven), "generalized_forces"))
     BT = Q.jacobian(sp.Matrix(u))
-    if sp.simplify(Q - BT * sp.Matrix(u)) != sp.zeros(len(driven), 1):
+    rest = (Q - BT * sp.Matrix(u)).applyfunc(sp.expand)
+    # expand decides the linear case; simplify (which imports sympy.physics,
+    # a tenth of a cached solve) only confirms a refusal
+    if any(e != 0 for e in rest) and sp.simplify(rest) != sp.zeros(len(driven), 1):
         raise ModelError("generalized_forces must be linear in the controls (no offsets, no products of controls)")
     return BT

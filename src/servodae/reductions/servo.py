@@ -53,6 +53,7 @@ import sympy as sp
 from ..errors import ModelError
 from ..problems import ServoProblem
 from ..symbolic import DAE, Equation, derivative, tidy
+from ..symbolic.store import stored
 from .extension import _tilde, extend, pivot_columns, roles as _roles, sample_point
 from .minimal import minimal_form, minimal_index5_form, minimal_split
 
@@ -70,7 +71,9 @@ def servo_forms(servo: ServoProblem) -> list[DAE]:
     (the seed's labels), later rounds extend the hidden constraints; the
     last has index 1 (purely algebraic when the problem is flat).
     """
-    return servo.cache("_servo_forms", lambda: _rounds(servo))
+    # pure SymPy work (7 s for the double-pendulum crane): kept on disk too;
+    # the pivots are chosen at sample points, so the parameter values count
+    return servo.cache("_servo_forms", lambda: stored(servo, "servo_forms", lambda: _rounds(servo), with_params=True))
 
 
 def servo_index3_form(servo: ServoProblem) -> DAE:

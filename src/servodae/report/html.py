@@ -516,7 +516,7 @@ class _Builder:
         with contextlib.suppress(Exception):
             from ..formulations import formulation
 
-            index = formulation(crane, spec.form).dae.index
+            index = formulation(crane, spec.form).index  # from the cached metadata: no derivation
         if spec.integrator in METHODS and index == 3:  # the declared orders are for index-3 DAEs
             declared = dict(METHODS[spec.integrator]().orders)
         res[method] = dict(

@@ -4,6 +4,11 @@ that is generated and compiled in :mod:`servodae.codegen`)."""
 
 from __future__ import annotations
 
+import builtins
+import functools
+import hashlib
+import inspect
+import warnings
 from functools import lru_cache
 from typing import Sequence
 
@@ -47,7 +52,7 @@ def matrix_function(args: Sequence[sp.Symbol], mat: sp.Matrix):
 def _compiled(args: tuple, mat: sp.ImmutableMatrix):
     # the same blocks are evaluated again and again (every check of every
     # maneuver of a model): lambdify with CSE costs far more than a call
-    fn = sp.lambdify(list(args), list(mat), "numpy", cse=True)
+    fn = _lambdified(args, mat)
     shape = mat.shape
 
     def call(*vals):
@@ -71,3 +76,79 @@ def pretty(expr, problem) -> str:
         mark = "'" * k if k <= 3 else f"^({k})"
         rename[s] = sp.Symbol(f"{stem}{mark}{tail}")
     return str(sp.sympify(expr).xreplace(rename))
+
+
+# -- the disk cache of lambdified functions ---------------------------------------------------
+# lambdify with CSE is the slow part of every check that is not compiled
+# (Assumption 1, the feasibility factors, the coordinate map of the exact
+# inverse): 0.3-0.5 s each on the rotary crane, in every process.  The printed
+# source is kept in the kernel cache (``lam_<sha>.py``, sealed like a kernel
+# module) and executed in a NumPy namespace on the next run: about a
+# millisecond.  The key is the srepr of the arguments and the matrix (so the
+# symbols' assumptions count) with the SymPy and NumPy versions and
+# :data:`_FORMAT`.  A source is kept only when every global name it uses
+# resolves, in that namespace, to the very object lambdify gave it; anything
+# else (a SymPy object in the code) is lambdified in every process, as before.
+_FORMAT = "lambdify-cache 1"
+_NAMESPACE: dict | None = None
+
+
+def _namespace() -> dict:
+    global _NAMESPACE
+    if _NAMESPACE is None:
+        ns = dict(vars(np))
+        ns["reduce"] = functools.reduce  # Max and Min print as reduce(maximum, ...)
+        ns["__builtins__"] = builtins
+        _NAMESPACE = ns
+    return _NAMESPACE
+
+
+def _global_names(code) -> set[str]:
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if inspect.iscode(c):
+            names |= _global_names(c)
+    return names
+
+
+_MISSING = object()
+
+
+def _resolve(ns: dict, name: str):
+    return ns.get(name, getattr(builtins, name, _MISSING))
+
+
+def _portable(fn) -> bool:
+    """Whether ``fn``'s source runs the same in :func:`_namespace`."""
+    ns = _namespace()
+    return all(
+        _resolve(ns, n) is not _MISSING and _resolve(ns, n) is _resolve(fn.__globals__, n)
+        for n in _global_names(fn.__code__)
+    )
+
+
+def _lambdified(args: tuple, mat: sp.ImmutableMatrix):
+    """``lambdify(args, list(mat), "numpy", cse=True)``, through the disk cache."""
+    from ..cachedir import CacheWarning, cache_dir, damage, sealed
+    from ..io import write_text
+
+    key_src = "\n".join([_FORMAT, sp.__version__, np.__version__, sp.srepr(args), sp.srepr(mat)])
+    path = cache_dir() / f"lam_{hashlib.sha256(key_src.encode()).hexdigest()[:20]}.py"
+    if path.exists():
+        why = damage(path)
+        if why is None:
+            try:
+                env = dict(_namespace())
+                exec(compile(path.read_bytes(), str(path), "exec", dont_inherit=True), env)
+                return env["_lambdifygenerated"]
+            except Exception as e:  # a sealed file that does not run
+                why = f"it does not run: {type(e).__name__}"
+        warnings.warn(f"cached function {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=4)
+        path.unlink(missing_ok=True)
+    fn = sp.lambdify(list(args), list(mat), "numpy", cse=True)
+    if _portable(fn):
+        try:
+            write_text(path, sealed(inspect.getsource(fn)))
+        except OSError:  # a read-only cache: the function works all the same
+            pass
+    return fn

@@ -142,7 +142,7 @@ class PiecewisePolynomial(Trajectory):
                 packed[:, : c.shape[-1], j, :] = c.transpose(0, 2, 1)
             self._packed = packed.reshape(self._breaks.size - 1, deg + 1, (deg + 1) * self.dim)
         out = np.zeros((times.size, (order + 1) * self.dim))
-        _pp_kernel()(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
+        _pp_kernel(times.size)(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
         return out
 
     @classmethod
@@ -374,38 +374,56 @@ class PiecewisePolynomial(Trajectory):
         )
 
 
-_PP = None
-_prange = range  # numba.prange once the kernel is compiled
+_PP: dict = {}
+_prange = range  # numba.prange once the kernels are compiled
+_point = None  # the compiled _pp_point, once the kernels are compiled
+#: Grids of fewer points are evaluated on one thread: starting the threads
+#: costs about 160 us a call (OpenMP, 2 cores), the serial loop 1 us for a
+#: few points, and step-by-step callers (the Radau reference of a problem
+#: with internal dynamics) call it ten thousand times.
+PARALLEL_MIN = 4096
 
 
-def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel
+def _pp_point(breaks, packed, tn, order, dim, row):  # compiled by _pp_kernel
     last = breaks.size - 2
     deg = packed.shape[1] - 1
+    k = np.searchsorted(breaks, tn, side="right") - 1
+    if k < 0:
+        k = 0
+    if k > last:
+        k = last
+    x = tn - breaks[k]
+    # Horner for all derivatives at once: the j-th, of degree deg - j, enters
+    # at p = deg - j (row starts at zero).  Independent chains side by side
+    # instead of one latency-bound chain per derivative.
+    for p in range(deg, -1, -1):
+        coef = packed[k, p]
+        for m in range((min(order, deg - p) + 1) * dim):
+            row[m] = row[m] * x + coef[m]
+
+
+def _pp_jets_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel, threads
     for n in _prange(t.size):
-        k = np.searchsorted(breaks, t[n], side="right") - 1
-        if k < 0:
-            k = 0
-        if k > last:
-            k = last
-        x = t[n] - breaks[k]
-        row = out[n]
-        # Horner for all derivatives at once: the j-th, of degree deg - j, enters
-        # at p = deg - j (row starts at zero).  Independent chains side by side
-        # instead of one latency-bound chain per derivative.
-        for p in range(deg, -1, -1):
-            coef = packed[k, p]
-            for m in range((min(order, deg - p) + 1) * dim):
-                row[m] = row[m] * x + coef[m]
+        _point(breaks, packed, t[n], order, dim, out[n])
 
 
-def _pp_kernel():
-    """The compiled Horner loop (Numba, about a second to import, on first use only)."""
-    global _PP
-    if _PP is None:
+def _pp_jets_serial_py(breaks, packed, t, order, dim, out):  # compiled by _pp_kernel, one thread
+    for n in range(t.size):
+        _point(breaks, packed, t[n], order, dim, out[n])
+
+
+def _pp_kernel(points: int = PARALLEL_MIN):
+    """The compiled Horner loop for a grid of ``points`` (Numba, about a
+    second to import, on first use only): on threads from
+    :data:`PARALLEL_MIN` points on (pointwise independent: both cores share
+    the work on long grids)."""
+    parallel = points >= PARALLEL_MIN
+    if parallel not in _PP:
         import numba
 
-        global _prange
+        global _prange, _point
         _prange = numba.prange
-        # pointwise independent: both cores share the work on long grids
-        _PP = numba.njit(cache=True, parallel=True)(_pp_jets_py)
-    return _PP
+        if _point is None:
+            _point = numba.njit(cache=True, inline="always")(_pp_point)
+        _PP[parallel] = numba.njit(cache=True, parallel=parallel)(_pp_jets_py if parallel else _pp_jets_serial_py)
+    return _PP[parallel]

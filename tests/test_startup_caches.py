@@ -1,0 +1,186 @@
+"""What keeps a second process from redoing SymPy work: lambdified
+functions and stored derivations in the cache directory, each healed when
+damaged; the serial and threaded jet kernels; the blitted animation."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import servodae
+from servodae import cachedir
+from servodae.symbolic import lambdify as L
+from servodae.symbolic import symbol
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch) -> Path:
+    """An empty cache directory for this test (and a fresh in-process memo)."""
+    monkeypatch.setenv("SERVODAE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(cachedir, "_CACHE_DIRS", {})
+    L._compiled.cache_clear()
+    yield tmp_path / "cache"
+    L._compiled.cache_clear()
+
+
+def _matrix():
+    x, y, k = symbol("x"), symbol("y"), symbol("k")
+    mat = sp.ImmutableMatrix([[sp.sin(x) * sp.sqrt(y) + sp.sin(x) ** 2, sp.Max(x, y)], [k * sp.atan2(x, y), sp.Abs(x - y) / k]])
+    return (x, y, k), mat
+
+
+def _expected(x, y, k):
+    return np.array([[np.sin(x) * np.sqrt(y) + np.sin(x) ** 2, max(x, y)], [k * np.arctan2(x, y), abs(x - y) / k]])
+
+
+def test_a_lambdified_function_is_kept_and_loaded_without_sympy_printing(cache, monkeypatch):
+    args, mat = _matrix()
+    f = L.matrix_function(args, mat)
+    assert f(0.3, 2.0, 3.0) == pytest.approx(_expected(0.3, 2.0, 3.0), rel=1e-15)
+    files = list(cache.glob("lam_*.py"))
+    assert len(files) == 1 and "_lambdifygenerated" in files[0].read_text()
+    L._compiled.cache_clear()
+
+    def refuse(*a, **k):
+        raise AssertionError("lambdify called although the function is cached")
+
+    monkeypatch.setattr(sp, "lambdify", refuse)
+    g = L.matrix_function(args, mat)
+    pts = (np.array([0.3, -1.2, 2.0]), np.array([2.0, 0.5, 4.0]), 3.0)
+    assert np.array_equal(g(*pts), f(*pts))
+    assert g(*pts).shape == (3, 2, 2)
+
+
+def test_other_assumptions_are_another_entry(cache):
+    x = sp.Symbol("x")  # not real: a different symbol than servodae's x
+    L.matrix_function([x], sp.Matrix([[x**2]]))
+    L.matrix_function([symbol("x")], sp.Matrix([[symbol("x") ** 2]]))
+    assert len(list(cache.glob("lam_*.py"))) == 2
+
+
+def test_a_damaged_lambdified_function_is_made_again_with_one_warning(cache):
+    args, mat = _matrix()
+    L.matrix_function(args, mat)
+    (path,) = cache.glob("lam_*.py")
+    path.write_text(path.read_text().replace("sin", "cos"))  # edited: the seal no longer matches
+    L._compiled.cache_clear()
+    with pytest.warns(cachedir.CacheWarning, match="SHA-256") as rec:
+        f = L.matrix_function(args, mat)
+    assert len(rec) == 1 and str(path) in str(rec[0].message)
+    assert f(0.3, 2.0, 3.0) == pytest.approx(_expected(0.3, 2.0, 3.0), rel=1e-15)
+    L._compiled.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # healed: no second warning
+        L.matrix_function(args, mat)
+
+
+def test_a_function_that_needs_more_than_numpy_is_not_kept(cache):
+    x = symbol("x")
+    f = L.matrix_function([x], sp.Matrix([[sp.Function("w")(x)]]))  # an undefined function: lambdify's own namespace
+    assert callable(f) and not list(cache.glob("lam_*.py"))
+
+
+# -- stored derivations -------------------------------------------------------------------
+def _forms_text(forms) -> list:
+    return [(d.name, d.index, [sp.srepr(e.expr) for e in d.equations], [s.name for s in d.variables]) for d in forms]
+
+
+def test_servo_forms_are_stored_and_loaded_in_a_fresh_process(tmp_path):
+    """The exact inverse of the three-mass chain uses reference derivatives up
+    to order 6, which a fresh process knows only from the stored jet registry."""
+    script = textwrap.dedent(
+        """
+        import sys
+        import servodae
+        from servodae.reductions import servo as S
+        if sys.argv[1] == "load":
+            S._rounds = None  # deriving again would fail
+        forms = S.servo_forms(servodae.models.chain(3))
+        print([(f.index, f.gamma_order) for f in forms])
+        print(sorted(str(e.expr) for f in forms for e in f.equations))
+        """
+    )
+    env = dict(os.environ, SERVODAE_CACHE=str(tmp_path / "cache"))
+    first = subprocess.run([sys.executable, "-c", script, "build"], capture_output=True, text=True, env=env, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert list((tmp_path / "cache").glob("sym_*.pkl"))
+    again = subprocess.run([sys.executable, "-c", script, "load"], capture_output=True, text=True, env=env, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == first.stdout
+    assert first.stdout.splitlines()[0] == "[(7, 4), (5, 4), (3, 4), (1, 6)]"  # the exact inverse: up to y^(6)
+
+
+def test_a_loaded_derivation_equals_the_derived_one_and_a_damaged_one_is_derived_again(cache, monkeypatch):
+    from servodae.reductions import servo as S
+
+    built = S.servo_forms(servodae.models.chain(2))
+    (path,) = cache.glob("sym_*.pkl")
+    fresh = servodae.models.chain(2)
+    real = S._rounds
+    monkeypatch.setattr(S, "_rounds", None)
+    loaded = S.servo_forms(fresh)
+    assert _forms_text(loaded) == _forms_text(built)
+    assert all(d.problem is fresh for d in loaded)
+    path.write_bytes(path.read_bytes()[:-10])  # truncated
+    monkeypatch.setattr(S, "_rounds", real)
+    with pytest.warns(cachedir.CacheWarning, match="derived again"):
+        again = S.servo_forms(servodae.models.chain(2))
+    assert _forms_text(again) == _forms_text(built)
+
+
+def test_other_parameter_values_are_another_entry(cache):
+    from servodae.reductions import servo_forms
+
+    chain = servodae.models.chain(2)
+    servo_forms(chain)
+    servo_forms(chain.with_params(k=2 * chain.params[symbol("k")]))
+    assert len(list(cache.glob("sym_*.pkl"))) == 2
+
+
+# -- jets ------------------------------------------------------------------------------
+def test_serial_and_threaded_jets_agree_bit_for_bit():
+    from servodae.trajectories import polynomial as P
+
+    ref = servodae.models.planar().reference
+    t = np.linspace(ref.t0, ref.tf, 2 * P.PARALLEL_MIN + 7)
+    whole = ref.jets(t, 4)  # threads
+    pieces = np.vstack([ref.jets(t[i : i + 100], 4) for i in range(0, t.size, 100)])  # one thread
+    assert np.array_equal(whole, pieces)
+
+
+# -- animation -------------------------------------------------------------------------
+def test_the_blitted_animation_matches_a_full_redraw_of_every_frame(tmp_path, monkeypatch):
+    from PIL import Image, ImageSequence
+
+    from servodae.report import plotting as P
+
+    crane = servodae.models.planar()
+    ref = crane.reference
+    fine = servodae.flat_solution(crane, np.linspace(ref.t0, ref.tf, 301)).reference()
+    P.animate(fine, crane, tmp_path / "blit.gif", fps=15, max_frames=5)
+
+    def full_redraw(fig, update, nframes, dpi):
+        fig.set_dpi(dpi)
+        frames = []
+        for i in range(nframes):
+            update(i)
+            fig.canvas.draw()
+            frames.append(Image.fromarray(np.ascontiguousarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])))
+        return frames
+
+    monkeypatch.setattr(P, "_blitted_frames", full_redraw)
+    P.animate(fine, crane, tmp_path / "full.gif", fps=15, max_frames=5)
+    frames = {k: [np.asarray(f.convert("RGB"), dtype=int) for f in ImageSequence.Iterator(Image.open(tmp_path / f"{k}.gif"))] for k in ("blit", "full")}
+    assert len(frames["blit"]) == len(frames["full"]) == 5
+    assert np.abs(frames["blit"][0] - frames["blit"][-1]).max() > 100  # the crane moves
+    for a, b in zip(frames["blit"], frames["full"]):
+        differ = np.any(np.abs(a - b) > 24, axis=-1)
+        assert differ.mean() < 0.002, differ.mean()

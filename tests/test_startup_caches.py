@@ -184,3 +184,26 @@ def test_the_blitted_animation_matches_a_full_redraw_of_every_frame(tmp_path, mo
     for a, b in zip(frames["blit"], frames["full"]):
         differ = np.any(np.abs(a - b) > 24, axis=-1)
         assert differ.mean() < 0.002, differ.mean()
+
+
+# -- the report's worker process ------------------------------------------------------------
+def test_a_beyond_case_in_the_worker_process_equals_the_one_in_process(tmp_path, monkeypatch):
+    from servodae.report import beyond, html
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.delenv("SERVODAE_WORKERS", raising=False)
+    pool = html._worker_pool(quick=False)
+    assert pool is not None
+    for sub in ("a", "b"):
+        for d in ("fig", "csv"):
+            (tmp_path / sub / d).mkdir(parents=True)
+    try:
+        there = pool.submit(beyond.run_named, "chain2", str(tmp_path / "a")).result(timeout=600)
+    finally:
+        pool.shutdown()
+    here = beyond.run_named("chain2", str(tmp_path / "b"))
+    assert there["table"] == here["table"] and there["check"] == here["check"] and there["intro"] == here["intro"]
+    assert sorted(p.name for p in (tmp_path / "a" / "csv").iterdir()) == sorted(p.name for p in (tmp_path / "b" / "csv").iterdir())
+    monkeypatch.setenv("SERVODAE_WORKERS", "0")
+    assert html._worker_pool(quick=False) is None
+    assert html._worker_pool(quick=True) is None

@@ -77,6 +77,7 @@ from ..cachedir import damage as _damage, sealed as _sealed
 from ..io import write_text
 from ..symbolic import DAE
 from ..symbolic import derivative, order_of, symbol
+from ..symbolic.jets import jacobian
 
 __all__ = ["Kernels", "compile_dae", "cache_dir", "CacheWarning"]
 
@@ -214,9 +215,8 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
     qp = [symbol(f"_qp_{s.name}") for s in dae.q]
     yp = qp + list(dae.a_)
     F = [qp[i] - derivative(s) for i, s in enumerate(dae.q)] + [e.expr for e in dae.equations]
-    Fm = sp.Matrix(F)
-    Jy = Fm.jacobian(sp.Matrix(y)) if y else sp.zeros(len(F), 0)
-    Jyp = Fm.jacobian(sp.Matrix(yp)) if yp else sp.zeros(len(F), 0)
+    Jy = jacobian(F, y)
+    Jyp = jacobian(F, yp)
     subs = {}
     unpack = []
     for syms, pre, arr in ((y, "_y", "y"), (yp, "_yp", "yp"), (dae.input_symbols, "_g", "gam"), (dae.param_symbols, "_p", "par")):
@@ -365,7 +365,7 @@ def _block_source(dae: DAE, y, F, loc, unpack) -> str:
         rows[k, : len(rr)] = rr
         cols[k, : len(cc)] = cc
         R = sp.Matrix([F[i] for i in rr])
-        J = R.jacobian(sp.Matrix([y[j] for j in cc]))
+        J = jacobian(list(R), [y[j] for j in cc])
         linear.append(not (J.free_symbols & {y[j] for j in cc}))
         tg = [(f"r[{a}]", loc(R[a])) for a in range(R.rows)]
         tg += [(f"J[{a * size + b}]", loc(J[a, b])) for a in range(J.rows) for b in range(J.cols) if J[a, b] != 0]

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..io import atomic_path, write_csv
 
-__all__ = ["Case", "CASES", "run_case"]
+__all__ = ["Case", "CASES", "run_case", "run_named"]
 
 
 @dataclass(frozen=True)
@@ -203,3 +203,10 @@ def run_case(case: Case, root: Path) -> dict:
         "table": table,
         "check": float(check.max_deviation),
     }
+
+
+def run_named(name: str, root: str) -> dict:
+    """:func:`run_case` of the case ``name`` into ``root``: what a worker
+    process of ``servodae reproduce`` runs (arguments that pickle)."""
+    (case,) = [c for c in CASES if c.name == name]
+    return run_case(case, Path(root))

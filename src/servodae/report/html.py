@@ -264,6 +264,7 @@ class _Builder:
         self.fine: dict[str, Any] = {}
         self.num: dict[tuple, Any] = {}
         self.conv: dict[str, dict] = {}
+        self._beyond_futures: dict[str, Any] = {}
         for sub in ("fig", "anim", "csv"):
             (root / sub).mkdir(parents=True, exist_ok=True)
 
@@ -463,9 +464,20 @@ class _Builder:
             )
         )
 
+    def start_beyond(self, pool) -> None:
+        """Hand the "beyond the paper" cases to ``pool`` (a worker process):
+        they share nothing with the rest of the report, and run beside it on
+        the second core (on an empty cache the double-pendulum crane alone
+        compiles for about 40 s)."""
+        from . import beyond
+
+        for case in beyond.CASES:
+            self._beyond_futures[case.name] = pool.submit(beyond.run_named, case.name, str(self.root))
+
     def beyond(self, case, sec: Section, beyond) -> None:
         """A problem of the seed's Sects. 2-4 outside its two cranes (:mod:`.beyond`)."""
-        res = beyond.run_case(case, self.root)
+        future = self._beyond_futures.get(case.name)
+        res = future.result() if future is not None else beyond.run_case(case, self.root)
         sec.intro = res["intro"]
         for path, cap, csvs in res["figures"]:
             sec.figures.append(Figure(path, cap, csvs))
@@ -744,6 +756,18 @@ def _check_replaceable(out: Path) -> None:
         raise FileExistsError(f"{out} {what}: {shown}; move them elsewhere, or choose a new or empty directory for --out")
 
 
+def _worker_pool(quick: bool):
+    """One worker process for the independent sections, on a machine with a
+    second core (``SERVODAE_WORKERS=0``: none); ``None`` otherwise.  Spawned,
+    not forked: Numba's OpenMP threads do not survive a fork."""
+    import concurrent.futures
+    import multiprocessing
+
+    if quick or (os.cpu_count() or 1) < 2 or os.environ.get("SERVODAE_WORKERS", "1").strip() == "0":
+        return None
+    return concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+
+
 def reproduce(out="report", *, quick: bool = False, progress: bool = True, stream=None) -> tuple[Path, float]:
     """Regenerate the seed paper's numerical study into directory ``out``.
 
@@ -772,9 +796,13 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
     if os.path.lexists(out):
         _check_replaceable(out)
     t_start = time.perf_counter()
-    with atomic_directory(out, check=_check_replaceable) as tmp:
+    with atomic_directory(out, check=_check_replaceable) as tmp, contextlib.ExitStack() as stack:
         builder = _Builder(tmp, quick, None)
         tasks = builder.tasks()
+        pool = _worker_pool(quick)
+        if pool is not None:
+            stack.callback(pool.shutdown, wait=True, cancel_futures=True)
+            builder.start_beyond(pool)
         bar = Progress(len(tasks) + 1, stream=stream, enabled=progress)
         builder.progress = bar
         for label, fn in tasks:

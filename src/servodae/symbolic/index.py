@@ -25,7 +25,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from .dae import DAE
-from .jets import base_of, derivative, order_of
+from .jets import base_of, derivative, jacobian, order_of
 
 __all__ = ["dae_index"]
 
@@ -332,8 +332,7 @@ def dae_index(dae: DAE, max_index: int = 7, seed: int = 0) -> int:
         raise TypeError(f"dae_index needs a DAE, got {type(dae).__name__}")
     fo = _first_order(dae)
     N = len(fo.y)
-    Fm = sp.Matrix(fo.F)
-    Fy, Fyp = Fm.jacobian(sp.Matrix(fo.y)), Fm.jacobian(sp.Matrix(fo.yp))
+    Fy, Fyp = jacobian(fo.F, fo.y), jacobian(fo.F, fo.yp)
     K = max_index + 2
     rng = np.random.default_rng(seed)
     found: list = []

@@ -745,8 +745,9 @@ def build_parser() -> argparse.ArgumentParser:
             "Regenerate the numerical study of the seed paper (Sects. 6.4 and 7.4): numerical against exact controls "
             "and crane coordinates for the planar and the rotary crane (Figs. 3, 4, 7, 8), snapshots and animations "
             "of the maneuvers (Figs. 5, 9), and a convergence study of every method. Writes DIR/index.html with the "
-            "figures, GIF animations and a CSV file for every curve. Takes one to three minutes; the first run also "
-            "compiles the kernels (cached on disk afterwards)."
+            "figures, GIF animations and a CSV file for every curve. Takes about a minute the first time (deriving and "
+            "compiling the kernels, cached on disk afterwards) and ten to twenty seconds after that; the \"beyond the "
+            "paper\" sections run in a second process on a machine with two cores (SERVODAE_WORKERS=0: in one)."
         ),
         formatter_class=_Formatter,
     )

@@ -796,19 +796,25 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
     if os.path.lexists(out):
         _check_replaceable(out)
     t_start = time.perf_counter()
-    with atomic_directory(out, check=_check_replaceable) as tmp, contextlib.ExitStack() as stack:
+    with atomic_directory(out, check=_check_replaceable) as tmp:
         builder = _Builder(tmp, quick, None)
         tasks = builder.tasks()
         pool = _worker_pool(quick)
+        try:
+            if pool is not None:
+                builder.start_beyond(pool)
+            bar = Progress(len(tasks) + 1, stream=stream, enabled=progress)
+            builder.progress = bar
+            for label, fn in tasks:
+                bar.step(label)
+                fn()
+                bar.advance()
+        except BaseException:
+            if pool is not None:  # do not wait for the worker's case: the report is not written
+                pool.shutdown(wait=False, cancel_futures=True)
+            raise
         if pool is not None:
-            stack.callback(pool.shutdown, wait=True, cancel_futures=True)
-            builder.start_beyond(pool)
-        bar = Progress(len(tasks) + 1, stream=stream, enabled=progress)
-        builder.progress = bar
-        for label, fn in tasks:
-            bar.step(label)
-            fn()
-            bar.advance()
+            pool.shutdown()
         bar.step("index.html")
         from ..codegen.kernels import cache_dir
 

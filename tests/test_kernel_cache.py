@@ -51,9 +51,10 @@ RESIDUAL = "[0.0, 0.0, 0.25]"
 STEPPED = RESIDUAL + "\n0 [0.01, 0.04]"
 
 
-def _run(cache: Path, loop: bool = True, loops: Path | None = None) -> subprocess.CompletedProcess:
-    # the loops beside the kernels (unless told), so that their damage is tested with the kernels'
-    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(loops or cache))
+def _run(cache: Path, loop: bool = True, loops: Path | None = None, backend: str = "numba") -> subprocess.CompletedProcess:
+    # the loops beside the kernels (unless told), so that their damage is tested with the kernels';
+    # the Numba kernels by default (their cache files are what is damaged), the C twin with backend="c"
+    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(loops or cache), SERVODAE_KERNELS=backend)
     script = f"LOOP = {loop}\n" + SCRIPT
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
 
@@ -108,6 +109,44 @@ def test_a_damaged_entry_is_rebuilt_with_one_notice(seeded, tmp_path, case):
     assert "CacheWarning" not in again.stderr and "Traceback" not in again.stderr
 
 
+@pytest.fixture(scope="module")
+def seeded_c(tmp_path_factory) -> Path:
+    """A cache holding the pushed mass's module with its C twin compiled."""
+    if kernels.c_compiler() is None:
+        pytest.skip("no C compiler: the kernels are Numba's")
+    cache = tmp_path_factory.mktemp("seeded_c")
+    res = _run(cache, backend="c")
+    assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
+    assert list(cache.glob("k_*.so")) and list(cache.glob("k_*.so.sha256"))
+    assert not list((cache / "__pycache__").glob("k_*.nbc"))  # no Numba kernel compiled
+    return cache
+
+
+C_DAMAGE = {
+    "truncated library": ("k_*.so", _truncate),
+    "garbled library": ("k_*.so", _garble),
+    "emptied checksum": ("k_*.so.sha256", lambda p: p.write_text("")),
+}
+
+
+@pytest.mark.parametrize("case", list(C_DAMAGE))
+def test_a_damaged_kernel_library_is_compiled_again_with_one_notice(seeded_c, tmp_path, case):
+    pattern, damage = C_DAMAGE[case]
+    cache = tmp_path / "cache"
+    shutil.copytree(seeded_c, cache)
+    for path in cache.glob(pattern):
+        damage(path)
+    first = _run(cache, backend="c")
+    assert first.returncode == 0 and first.stdout.strip() == STEPPED, first.stderr
+    assert first.stderr.count("CacheWarning") == 1 and "SHA-256" in first.stderr, first.stderr
+    again = _run(cache, backend="c")
+    assert again.returncode == 0 and again.stdout.strip() == STEPPED and "CacheWarning" not in again.stderr, again.stderr
+
+
+def test_the_c_twin_and_the_numba_kernels_agree(seeded_c, seeded):
+    assert _run(seeded_c, backend="c").stdout == _run(seeded, backend="numba").stdout
+
+
 def test_two_models_share_one_compiled_loop(seeded, tmp_path):
     """The loops are compiled once per cache, not once per model: a second
     DAE's backward Euler adds its kernels' Numba files and no loop file."""
@@ -115,7 +154,7 @@ def test_two_models_share_one_compiled_loop(seeded, tmp_path):
     shutil.copytree(seeded, cache)
     before = {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")}
     other = SCRIPT.replace('"pushed mass"', '"pushed mass, another model"')
-    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(cache))
+    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(cache), SERVODAE_KERNELS="numba")
     res = subprocess.run([sys.executable, "-c", "LOOP = True\n" + other], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert len(list(cache.glob("k_*.py"))) == 2

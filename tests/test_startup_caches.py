@@ -207,3 +207,40 @@ def test_a_beyond_case_in_the_worker_process_equals_the_one_in_process(tmp_path,
     monkeypatch.setenv("SERVODAE_WORKERS", "0")
     assert html._worker_pool(quick=False) is None
     assert html._worker_pool(quick=True) is None
+
+
+# -- the jet registry ------------------------------------------------------------------------
+def test_a_pickled_crane_derives_the_same_flat_form_in_a_fresh_process(tmp_path):
+    """A worker process (Dask, the report's) receives the problem pickled,
+    with its reference symbols but without the registry that says x_d_ddot
+    is a derivative: read from the names, the derivation there is the same."""
+    import pickle
+
+    from servodae.reductions import flat_form
+
+    crane = servodae.models.planar()
+    _ = crane.gamma_symbols  # the cached jets travel with the pickle
+    (tmp_path / "crane.pkl").write_bytes(pickle.dumps(crane))
+    here = [sp.srepr(e.expr) for e in flat_form(crane).equations]
+    script = textwrap.dedent(
+        f"""
+        import pickle, sympy as sp
+        from servodae.reductions import flat_form
+        crane = pickle.loads(open({str(tmp_path / "crane.pkl")!r}, "rb").read())
+        print(repr([sp.srepr(e.expr) for e in flat_form(crane).equations]))
+        """
+    )
+    env = dict(os.environ, SERVODAE_CACHE=str(tmp_path / "cache"))
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == repr(here)
+
+
+def test_a_derivative_is_known_by_its_name(monkeypatch):
+    from servodae.symbolic import jets
+
+    monkeypatch.setattr(jets, "_REGISTRY", {})
+    x = symbol("x_d")
+    assert jets.diff_t(symbol("x_d_ddot") * symbol("x_d_dot"), [x]) == symbol("x_d_d3") * symbol("x_d_dot") + symbol("x_d_ddot") ** 2
+    assert (jets.base_of(symbol("z_d_d4")), jets.order_of(symbol("z_d_d4"))) == (symbol("z_d"), 4)
+    assert jets.order_of(symbol("x_d")) == 0 and jets.order_of(symbol("s_hat")) == 0 and jets.order_of(symbol("a_d1")) == 0

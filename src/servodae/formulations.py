@@ -45,8 +45,12 @@ def formulation(problem, name: str) -> "Formulation":
 
 def _model_key(crane, form: str) -> str:
     """Hash of everything the derivation of ``form`` depends on
-    (:func:`servodae.symbolic.store.model_key`)."""
-    return model_key(crane, form)
+    (:func:`servodae.symbolic.store.model_key`), the parameter values
+    included: the pivots of Remark 1 and of the minimal extension are chosen
+    numerically at ``t0`` with them, so another parameter set may give
+    another DAE (the planar crane with reversed gravity does), and a record
+    derived for one set must not serve another."""
+    return model_key(crane, form, with_params=True)
 
 
 class Formulation:

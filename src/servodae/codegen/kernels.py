@@ -1,11 +1,22 @@
 """Compiled kernels generated from a symbolic DAE.
 
-Backend choice (measured, see ``bench/README.md``): Numba.  The generated
-module holds the residual and its two Jacobians, the BDF Newton system and
-the admissibility conditions and outputs, with common subexpressions
-eliminated (``sympy.cse``), as Numba functions on data pointers.  The time
-loops are not in it: they live in one module (:mod:`.loops`) compiled once
-per kernel cache, and take a model's kernels as first-class functions
+Backend choice (measured, see ``bench/README.md``): generated C for the
+kernels, compiled by the system's C compiler into a shared library, with
+Numba functions of the same code as the fallback; Numba for the time
+loops.  The generated module holds the residual and its two Jacobians, the
+BDF Newton system and the admissibility conditions and outputs, with common
+subexpressions eliminated (``sympy.cse``) once, as Numba functions on data
+pointers and as their C twin (``C_SOURCE``, built into ``k_<key>.so``
+beside the module).  With the C twin an empty cache costs a compiler run
+per model (0.05-0.2 s for a crane's form) instead of Numba's typing and
+lowering (about 1 s a function, 20 s for the double pendulum's exact
+form), a cached one a ``dlopen`` instead of a Numba cache load per
+function, and the results are the same bit for bit on the rotary crane's
+``servodae solve`` (both IEEE, no fast-math, the same expressions in the
+same order).  The time loops are not in it: they live in one module
+(:mod:`.loops`) compiled once per machine, and take a model's kernels as
+first-class functions (Numba calls a C function pointer through the same
+type)
 (:func:`generic_loops`, :func:`loop`; each generated module gets
 ``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run`` and
 ``adm_values_run`` with its kernels bound, and ``_resjac``, ``_outputs``,
@@ -25,9 +36,9 @@ Why this design, by measurement (2 shared cores, ``bench/README.md``):
   0.84 times.
 * Against CasADi's JIT the same Newton iteration was as fast or faster per
   step (the kernels are a few hundred flops and the hand-written
-  elimination avoids LAPACK call overhead), and Numba's on-disk cache makes
-  a second process start without compiling, while generated C would need a
-  compiler round trip per model plus hand-written loops in C.
+  elimination avoids LAPACK call overhead).  Loops in C would have to be
+  written by hand; the kernels in C are generated, and the compiler round
+  trip per model is cheaper than Numba's compilation of the same code.
 
 Layout of a step's unknowns ``y = (q, q_dot, z)`` with ``ND = 2 len(q)``
 differential components, derivatives ``yp = (q', q_dot')``, the reference
@@ -48,7 +59,8 @@ ends with a line holding the SHA-256 of the text before it, written last
 (atomically, :func:`servodae.io.write_text`), and a module whose line is
 missing or does not match -- truncated, emptied, edited -- is removed and
 generated again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
-``*.nbc``) of a module; the same holds for the sealed copy of the loops
+``*.nbc``) of a module and a shared library that does not match the
+SHA-256 kept beside it (``k_<key>.so.sha256``); the same holds for the sealed copy of the loops
 (``loops_<sha>.py``) and its Numba files; each repair is announced by one
 :class:`CacheWarning`.  A cache directory that cannot be written is replaced
 by a private temporary one, with a warning that says what to set.
@@ -59,8 +71,11 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import importlib.util
+import os
 import pickle
+import shutil
 import sys
+import tempfile
 import threading
 import time
 import warnings
@@ -70,6 +85,7 @@ from typing import Sequence
 
 import numpy as np
 import sympy as sp
+from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (CacheWarning: re-exported)
@@ -141,7 +157,7 @@ def _check_entry(path: Path) -> bool:
     if why is None:
         return True
     warnings.warn(f"kernel cache entry {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=3)
-    for f in [path, *_numba_files(path)]:
+    for f in [path, *_numba_files(path), path.with_suffix(".so"), path.with_suffix(".so.sha256")]:
         f.unlink(missing_ok=True)
     return False
 
@@ -170,8 +186,17 @@ def _check_numba_files(path: Path) -> None:
 
 
 def _function(
-    name: str, args: Sequence[str], unpack: list[str], targets: list[tuple[str, sp.Expr]], ret: str | None = None, inline: bool = False
+    name: str,
+    args: Sequence[str],
+    unpack: list[str],
+    targets: list[tuple[str, sp.Expr]],
+    ret: str | None = None,
+    inline: bool = False,
+    c: list | None = None,
 ) -> str:
+    """The Numba function ``name``; with ``c`` (a list), its C twin is
+    appended to it (the same common subexpressions, printed by
+    :class:`_CPrinter`)."""
     printer = _Printer({"fully_qualified_modules": True})
     exprs = [e for _, e in targets]
     reps, red = sp.cse(exprs, symbols=sp.numbered_symbols("_c")) if exprs else ([], [])
@@ -183,6 +208,77 @@ def _function(
     for (tgt, _), e in zip(targets, red):
         lines.append(f"    {tgt} = {printer.doprint(e)}")
     lines.append(f"    return {ret}" if ret else "    return 0")
+    if c is not None:
+        c.append(_c_function(name, args, unpack, targets, reps, red, ret, inline))
+    return "\n".join(lines)
+
+
+# -- the C twin of a kernel module ------------------------------------------------------
+# Why generated C for the kernels (measured on this 2-core machine, bench/README.md):
+# Numba spends seconds typing and lowering the long straight-line kernels
+# (the double pendulum's exact form: 20 s; a crane's index-3 form about 1 s
+# a function), gcc -O2 compiles the same code in a fraction of that, and a
+# shared library loads in a millisecond where each Numba function loads
+# from its cache in 3-5 ms.  The kernels keep the signatures of
+# :mod:`.loops` (data pointers), so the compiled loops call a C function
+# through the same first-class function type.  Without a C compiler (or
+# with SERVODAE_KERNELS=numba) the Numba functions of the same module are
+# used; both are generated from one elimination of common subexpressions.
+_C_TYPES = {"c0": "double", "k": "int64_t"}
+
+
+class _CPrinter(C99CodePrinter):
+    """C99 printer with the same expansions as :class:`_Printer` (small
+    integer powers as products) and floats printed to round-trip."""
+
+    def _print_Pow(self, expr):
+        b, e = expr.as_base_exp()
+        if e.is_Integer and 1 < abs(int(e)) <= 6:
+            base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"] + 1)
+            prod = "*".join([base] * abs(int(e)))
+            return f"({prod})" if e > 0 else f"(1.0/({prod}))"
+        if e == -1:
+            return f"(1.0/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'] + 1)})"
+        if e == sp.Rational(1, 2):
+            return f"sqrt({self._print(b)})"
+        return super()._print_Pow(expr)
+
+    def _print_Rational(self, expr):
+        return f"({float(expr.p)!r}/{float(expr.q)!r})"
+
+    def _print_Integer(self, expr):
+        return f"{float(expr)!r}" if abs(int(expr)) < 2**53 else super()._print_Integer(expr)
+
+    def _print_Float(self, expr):
+        return repr(float(expr))
+
+
+class _NoC(Exception):
+    """An expression the C printer does not know: the module has no C twin."""
+
+
+def _c_print(printer: _CPrinter, e) -> str:
+    text = printer.doprint(e)
+    if printer._not_supported:
+        raise _NoC(", ".join(sorted(map(str, printer._not_supported)))[:200])
+    return text
+
+
+def _c_signature(name: str, args: Sequence[str], static: bool = False) -> str:
+    params = ", ".join(f"{_C_TYPES.get(a, 'double *')} {a}" if _C_TYPES.get(a) else f"double *{a}" for a in args)
+    return f"{'static inline int64_t' if static else 'int64_t'} {name}({params})"
+
+
+def _c_function(name, args, unpack, targets, reps, red, ret, inline) -> str:
+    printer = _CPrinter()
+    lines = [_c_signature(name, args, static=inline) + " {"]
+    lines += [f"    const double {u};" for u in unpack]
+    for s, e in reps:
+        lines.append(f"    const double {s} = {_c_print(printer, e)};")
+    for (tgt, _), e in zip(targets, red):
+        lines.append(f"    {tgt} = {_c_print(printer, e)};")
+    lines.append(f"    return {ret};" if ret else "    return 0;")
+    lines.append("}")
     return "\n".join(lines)
 
 
@@ -209,7 +305,24 @@ def _local_names(syms: Sequence[sp.Symbol], prefix: str, array: str) -> tuple[di
 
 
 def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: Sequence[sp.Expr]) -> str:
-    """Source text of the generated module for ``dae``."""
+    """Source text of the generated module for ``dae`` (with its C twin,
+    ``C_SOURCE``, when every expression prints as C)."""
+    py, c = kernel_sources(dae, outputs, conditions)
+    return py + (f"\n\nC_SOURCE = {c!r}\n" if c is not None else "\n\nC_SOURCE = None\n")
+
+
+def kernel_sources(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: Sequence[sp.Expr]) -> tuple[str, str | None]:
+    """The Numba module for ``dae`` and the C source of the same kernels
+    (``None`` when an expression has no C form)."""
+    c: list | None = ["#include <math.h>", "#include <stdint.h>"]
+    try:
+        py = _kernel_source(dae, outputs, conditions, c)
+    except _NoC:
+        return _kernel_source(dae, outputs, conditions, None), None
+    return py, "\n\n".join(c) + "\n"
+
+
+def _kernel_source(dae: DAE, outputs, conditions, c: list | None) -> str:
     nq = len(dae.q)
     y = list(dae.variables)
     qp = [symbol(f"_qp_{s.name}") for s in dae.q]
@@ -248,14 +361,20 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
         f"NPAR = {len(dae.param_symbols)}",
         f"NOUT = {len(outputs)}",
         f"HPOW = np.array({newton_powers(dae)!r})",
-        _function("_resjac_p", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets),
-        _newton_source(F, Jy, Jyp, nq, loc, unpack),
+        _function("_resjac_p", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets, c=c),
+        _newton_source(F, Jy, Jyp, nq, loc, unpack, c),
     ]
     cond_lines = []
-    for k, c in enumerate(conditions):
-        cond_lines.append((f"_v{k}", loc(c)))
-    adm = _function("_adm_values_p", ["y", "gam", "par", "v"], unpack_for(unpack, ("y", "gam", "par")), [(f"v[{k}]", e) for k, (_, e) in enumerate(cond_lines)])
+    for k, cond in enumerate(conditions):
+        cond_lines.append((f"_v{k}", loc(cond)))
+    adm = _function("_adm_values_p", ["y", "gam", "par", "v"], unpack_for(unpack, ("y", "gam", "par")), [(f"v[{k}]", e) for k, (_, e) in enumerate(cond_lines)], c=c)
     parts.append(adm)
+    if c is not None:
+        c.append(
+            _c_signature("_adm_p", ["y", "gam", "par", "v"])
+            + f" {{\n    _adm_values_p(y, gam, par, v);\n    for (int64_t k = 0; k < {len(conditions)}; ++k) {{\n"
+            + "        if (!(v[k] > 0.0)) return k;\n    }\n    return -1;\n}"
+        )
     parts.append(
         "\n".join(
             [
@@ -269,18 +388,24 @@ def kernel_source(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions: 
             ]
         )
     )
-    parts.append(_function("_outputs_p", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)]))
-    parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par"))))
+    parts.append(_function("_outputs_p", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)], c=c))
+    parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par")), c))
     return "\n\n\n".join(parts) + "\n"
 
 
-def _newton_source(F, Jy, Jyp, nq: int, loc, unpack) -> str:
+def _newton_source(F, Jy, Jyp, nq: int, loc, unpack, c: list | None = None) -> str:
     """``_newton_p(y, yp, gam, par, c0, r, A, d)`` (see :func:`_newton_targets`);
     for a purely algebraic DAE ``A = Jy`` and ``d = -r``: a call of
     ``_resjac_p`` then, not a second elimination of common subexpressions."""
     if nq:
-        return _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc))
+        return _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc), c=c)
     n = len(F)
+    if c is not None:
+        c.append(
+            _c_signature("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"])
+            + f" {{\n    for (int64_t i = 0; i < {n * n}; ++i) A[i] = 0.0;\n    _resjac_p(y, yp, gam, par, r, A, d);\n"
+            + f"    for (int64_t i = 0; i < {n}; ++i) d[i] = -r[i];\n    return 0;\n}}"
+        )
     return "\n".join(
         [
             "@njit(cache=True, error_model='numpy')",
@@ -349,7 +474,7 @@ def block_triangular(dae: DAE) -> list[tuple[list[int], list[int]]] | None:
     return blocks
 
 
-def _block_source(dae: DAE, y, F, loc, unpack) -> str:
+def _block_source(dae: DAE, y, F, loc, unpack, c: list | None = None) -> str:
     """Kernels ``_blk(k, y, gam, par, r, J)`` (residual rows of block ``k``
     and their Jacobian in the block's unknowns) and the block tables used by
     ``block_run``; an empty table when the DAE has no block structure."""
@@ -370,7 +495,7 @@ def _block_source(dae: DAE, y, F, loc, unpack) -> str:
         tg = [(f"r[{a}]", loc(R[a])) for a in range(R.rows)]
         tg += [(f"J[{a * size + b}]", loc(J[a, b])) for a in range(J.rows) for b in range(J.cols) if J[a, b] != 0]
         # inlined: a call per block per point otherwise costs more than the block
-        funcs.append(_function(f"_blk{k}", ["y", "gam", "par", "r", "J"], unpack, tg, inline=True))
+        funcs.append(_function(f"_blk{k}", ["y", "gam", "par", "r", "J"], unpack, tg, inline=True, c=c))
     lines.append(f"BLK_ROWS = np.array({rows.tolist()!r}, dtype=np.int64)")
     lines.append(f"BLK_COLS = np.array({cols.tolist()!r}, dtype=np.int64)")
     lines.append(f"BLK_LINEAR = np.array({[bool(v) for v in linear] or [False]!r})")
@@ -379,6 +504,12 @@ def _block_source(dae: DAE, y, F, loc, unpack) -> str:
         disp.append(f"    {'if' if k == 0 else 'elif'} k == {k}:")
         disp.append(f"        _blk{k}(y, gam, par, r, J)")
     disp.append("    return 0")
+    if c is not None:
+        body = [_c_signature("_blk_p", ["k", "y", "gam", "par", "r", "J"]) + " {"]
+        for k in range(len(blocks)):
+            body.append(f"    {'if' if k == 0 else 'else if'} (k == {k}) _blk{k}(y, gam, par, r, J);")
+        body += ["    return 0;", "}"]
+        c.append("\n".join(body))
     return "\n".join(lines) + "\n\n\n" + "\n\n\n".join(funcs + ["\n".join(disp)])
 
 
@@ -477,6 +608,7 @@ def _exec_module(modname: str, path: Path):
 
 def _import(key: str, path: Path, output_names, condition_names) -> Kernels:
     mod = _exec_module(f"servodae_kernels_{key}", path)
+    mod._CLIB = _c_library(mod, path)
     _attach_loops(mod)
     k = Kernels(mod, mod.N, mod.ND, tuple(output_names), tuple(condition_names), path, key)
     _LOADED[key] = k
@@ -528,6 +660,77 @@ def loop(name: str):
     return _COMPILED[k]
 
 
+#: One compiler run at a time (the threads of a sweep import kernels together).
+_CC_LOCK = threading.Lock()
+#: Why the last C twin could not be built (``None``: it was, or none was asked for).
+C_BUILD_ERROR: str | None = None
+
+
+def c_compiler() -> str | None:
+    """The C compiler for the kernels' C twins: ``$CC`` or ``cc``, if it is
+    on the path and ``SERVODAE_KERNELS`` is not ``numba``; else ``None``."""
+    if os.environ.get("SERVODAE_KERNELS", "").strip().lower() == "numba":
+        return None
+    return shutil.which(os.environ.get("CC") or "cc")
+
+
+def _c_library(mod, path: Path):
+    """The shared library of ``mod``'s C twin (``k_<key>.so`` beside the
+    module, built when missing or damaged), loaded; ``None`` (the Numba
+    kernels are used) without a C twin or a compiler, or when the build
+    fails.  The library's SHA-256 is kept in ``k_<key>.so.sha256``, written
+    after it: a library that does not match is built again, with a
+    :class:`CacheWarning`."""
+    import ctypes
+
+    global C_BUILD_ERROR
+    src = getattr(mod, "C_SOURCE", None)
+    cc = c_compiler()
+    if src is None or cc is None:
+        return None
+    lib, sums = path.with_suffix(".so"), path.with_suffix(".so.sha256")
+    with _CC_LOCK:
+        if lib.exists():
+            ok = sums.exists() and sums.read_text().strip() == hashlib.sha256(lib.read_bytes()).hexdigest()
+            if not ok:
+                warnings.warn(f"kernel library {lib} is damaged (its SHA-256 does not match); it is compiled again", CacheWarning, stacklevel=4)
+                lib.unlink(missing_ok=True)
+        if not lib.exists():
+            sums.unlink(missing_ok=True)
+            error = _compile_c(cc, src, lib)
+            if error is not None:
+                C_BUILD_ERROR = f"{lib.name}: {error}"
+                return None
+            write_text(sums, hashlib.sha256(lib.read_bytes()).hexdigest() + "\n")
+        try:
+            return ctypes.CDLL(str(lib))
+        except OSError as e:  # e.g. a library of another architecture in a shared cache
+            C_BUILD_ERROR = f"{lib.name}: {e}"
+            return None
+
+
+def _compile_c(cc: str, src: str, lib: Path) -> str | None:
+    """Compile ``src`` into the shared library ``lib`` (atomically); the
+    compiler's complaint when it fails.  ``-O2`` without ``-ffast-math``:
+    IEEE arithmetic as in the Numba kernels (``error_model='numpy'``), so
+    that the loops' checks for non-finite values see what happened."""
+    import subprocess
+
+    from ..io import atomic_path
+
+    with tempfile.TemporaryDirectory(prefix="servodae-cc-") as d:
+        c_file = Path(d) / (lib.stem + ".c")
+        c_file.write_text(src)
+        try:
+            with atomic_path(lib) as tmp:
+                res = subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", str(tmp), str(c_file), "-lm"], capture_output=True, text=True, timeout=600)
+                if res.returncode != 0:
+                    raise RuntimeError((res.stderr or res.stdout).strip().splitlines()[-1:] or ["failed"])
+        except (OSError, RuntimeError, subprocess.SubprocessError) as e:
+            return " ".join(str(e).split())[:300]
+    return None
+
+
 def _f1(a):
     return np.ascontiguousarray(a, dtype=np.float64)
 
@@ -542,10 +745,17 @@ def _first_class(mod, name: str, sig):
     if name not in cache:
         from numba.core.types import WrapperAddressProtocol
 
-        disp = getattr(mod, name)
-        disp.compile(sig)
-        cres = disp.overloads[sig.args]
-        addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+        clib = getattr(mod, "_CLIB", None)
+        if clib is not None:  # the C twin: the same signature, compiled by the C compiler
+            import ctypes
+
+            disp = clib  # the library stays loaded with it
+            addr = ctypes.cast(getattr(clib, name), ctypes.c_void_p).value
+        else:
+            disp = getattr(mod, name)
+            disp.compile(sig)
+            cres = disp.overloads[sig.args]
+            addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
 
         class FirstClass(WrapperAddressProtocol):
             kernel = disp  # the compiled library stays alive with it

@@ -816,9 +816,13 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         if pool is not None:
             pool.shutdown()
         bar.step("index.html")
-        from ..codegen.kernels import cache_dir
+        from ..codegen import kernels
 
-        cold = f"compiled kernels cached in {cache_dir()}."
+        cc = kernels.c_compiler()
+        backend = f"generated C compiled by {cc}" if cc and kernels.C_BUILD_ERROR is None else "Numba" + (
+            f" (the C build failed: {kernels.C_BUILD_ERROR})" if kernels.C_BUILD_ERROR else " (no C compiler)"
+        )
+        cold = f"compiled kernels ({backend}) cached in {kernels.cache_dir()}."
         builder.write_html(time.perf_counter() - t_start, cold)
         bar.finish(f"done in {time.perf_counter() - t_start:.1f} s: {out / 'index.html'}")
     return out / "index.html", time.perf_counter() - t_start

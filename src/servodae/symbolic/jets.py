@@ -14,6 +14,7 @@ extension replaces ``l_dot`` by ``l_hat``) and to generate code from.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 
 import sympy as sp
@@ -50,12 +51,34 @@ def derivative(sym: sp.Symbol, k: int = 1) -> sp.Symbol:
     return out
 
 
+# A derivative's name says what it is (s_dot, s_ddot, s_d3, ...): a symbol the
+# registry has not seen -- unpickled with a problem that a worker process
+# received, read back from a cache, made by symbol("x_d_ddot") -- is read
+# from its name.  Without that, diff_t took such a symbol for a constant and
+# dropped the terms of the next derivative: a process that received a
+# pickled crane derived its flat form (13) without the reference's third
+# and fourth derivatives, silently wrong.
+_NAMED = re.compile(r"^(?P<base>.+?)(?:_(?P<dd>d?)dot|_d(?P<k>[3-9]|[1-9][0-9]+))$")
+
+
+def _entry(sym) -> tuple:
+    hit = _REGISTRY.get(sym)
+    if hit is not None:
+        return hit
+    m = _NAMED.match(sym.name) if isinstance(sym, sp.Symbol) else None
+    if m is None:
+        return (sym, 0)
+    k = int(m.group("k")) if m.group("k") else (2 if m.group("dd") else 1)
+    hit = _REGISTRY[sym] = (symbol(m.group("base")), k)
+    return hit
+
+
 def base_of(sym: sp.Symbol) -> sp.Symbol:
-    return _REGISTRY.get(sym, (sym, 0))[0]
+    return _entry(sym)[0]
 
 
 def order_of(sym: sp.Symbol) -> int:
-    return _REGISTRY.get(sym, (sym, 0))[1]
+    return _entry(sym)[1]
 
 
 def jet_symbols(sym: sp.Symbol, order: int) -> list[sp.Symbol]:

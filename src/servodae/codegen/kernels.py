@@ -709,11 +709,22 @@ def _c_library(mod, path: Path):
             return None
 
 
+#: C sources longer than this are compiled without optimization (-O0).
+#: gcc's register allocation grows faster than linearly with the length of
+#: one straight-line function: the double pendulum's exact form (490 kB of
+#: C) takes 44 s at -O2 and 41 s at -O1 (IRA and LRA three quarters of it;
+#: no -fira-* setting helped), 1.1 s at -O0; a crane's forms (10-70 kB)
+#: 0.05-1.7 s at -O2.  At -O0 that kernel's exact solve on 20,001 points
+#: takes 28 ms, against 23 ms with the Numba kernel (which compiles in 20 s).
+C_OPT_LIMIT = 200_000
+
+
 def _compile_c(cc: str, src: str, lib: Path) -> str | None:
     """Compile ``src`` into the shared library ``lib`` (atomically); the
-    compiler's complaint when it fails.  ``-O2`` without ``-ffast-math``:
-    IEEE arithmetic as in the Numba kernels (``error_model='numpy'``), so
-    that the loops' checks for non-finite values see what happened."""
+    compiler's complaint when it fails.  ``-O2`` (``-O0`` above
+    :data:`C_OPT_LIMIT` characters) without ``-ffast-math``: IEEE
+    arithmetic as in the Numba kernels (``error_model='numpy'``), so that
+    the loops' checks for non-finite values see what happened."""
     import subprocess
 
     from ..io import atomic_path
@@ -723,7 +734,8 @@ def _compile_c(cc: str, src: str, lib: Path) -> str | None:
         c_file.write_text(src)
         try:
             with atomic_path(lib) as tmp:
-                res = subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", str(tmp), str(c_file), "-lm"], capture_output=True, text=True, timeout=600)
+                opt = "-O2" if len(src) <= C_OPT_LIMIT else "-O0"
+                res = subprocess.run([cc, opt, "-fPIC", "-shared", "-o", str(tmp), str(c_file), "-lm"], capture_output=True, text=True, timeout=600)
                 if res.returncode != 0:
                     raise RuntimeError((res.stderr or res.stdout).strip().splitlines()[-1:] or ["failed"])
         except (OSError, RuntimeError, subprocess.SubprocessError) as e:

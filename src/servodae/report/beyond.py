@@ -38,6 +38,10 @@ class Case:
     figure_dt: float
     what: str  # one sentence: what to see
     full_only: bool = False
+    #: Seconds on a fresh machine (2 cores, measured): the report's worker
+    #: process takes the cases longest first, and the main process does
+    #: itself any it reaches before the worker has started it.
+    seconds: float = 1.0
 
 
 def _chain(n: int):
@@ -68,6 +72,7 @@ CASES: tuple[Case, ...] = (
         0.05,
         "The exact inverse is F = (m1 m2 / k) y'''' + (m1 + m2) y''; backward Euler and the projection method "
         "converge with order 1 in F, Radau IIA with order 2 (the index-3 variable).",
+        seconds=1.2,
     ),
     Case(
         "chain3",
@@ -78,6 +83,7 @@ CASES: tuple[Case, ...] = (
         0.05,
         "The time-stepping methods run on the round of index 3; the reference is at rest to order 6, so every "
         "mass starts and ends at rest and backward Euler has order 1 from t0 on.",
+        seconds=1.6,
     ),
     Case(
         "absorber",
@@ -88,6 +94,7 @@ CASES: tuple[Case, ...] = (
         0.04,
         "The absorber y is not fixed by the load's path: it follows a stable ODE driven by the trolley's "
         "acceleration, started at rest; REF integrates the index-1 form (13) by Radau IIA on fine steps.",
+        seconds=2.4,
     ),
     Case(
         "double_pendulum",
@@ -98,6 +105,7 @@ CASES: tuple[Case, ...] = (
         0.05,
         "Three rounds of minimal extension; the controls must also swing the hook so that the load follows its path.",
         full_only=True,
+        seconds=25.0,
     ),
 )
 

@@ -465,18 +465,20 @@ class _Builder:
         )
 
     def start_beyond(self, pool) -> None:
-        """Hand the "beyond the paper" cases to ``pool`` (a worker process):
-        they share nothing with the rest of the report, and run beside it on
-        the second core (on an empty cache the double-pendulum crane alone
-        compiles for about 40 s)."""
+        """Hand the "beyond the paper" cases to ``pool`` (a worker process),
+        longest first (``Case.seconds``): they share nothing with the rest of
+        the report, and run beside it on the second core; :meth:`beyond`
+        takes back a case the worker has not started yet."""
         from . import beyond
 
-        for case in beyond.CASES:
+        for case in sorted(beyond.CASES, key=lambda c: -c.seconds):
             self._beyond_futures[case.name] = pool.submit(beyond.run_named, case.name, str(self.root))
 
     def beyond(self, case, sec: Section, beyond) -> None:
         """A problem of the seed's Sects. 2-4 outside its two cranes (:mod:`.beyond`)."""
         future = self._beyond_futures.get(case.name)
+        if future is not None and future.cancel():  # the worker has not started it: done here, sooner
+            future = None
         res = future.result() if future is not None else beyond.run_case(case, self.root)
         sec.intro = res["intro"]
         for path, cap, csvs in res["figures"]:

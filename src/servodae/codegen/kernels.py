@@ -219,7 +219,8 @@ def _function(
 # (the double pendulum's exact form: 20 s; a crane's index-3 form about 1 s
 # a function), gcc -O2 compiles the same code in a fraction of that, and a
 # shared library loads in a millisecond where each Numba function loads
-# from its cache in 3-5 ms.  The kernels keep the signatures of
+# from its cache in 3-5 ms; a step costs 2-5 % more (200,000 rotary steps:
+# 133-136 ms against 130 ms).  The kernels keep the signatures of
 # :mod:`.loops` (data pointers), so the compiled loops call a C function
 # through the same first-class function type.  Without a C compiler (or
 # with SERVODAE_KERNELS=numba) the Numba functions of the same module are

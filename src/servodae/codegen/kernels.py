@@ -697,12 +697,10 @@ def _c_library(mod, path: Path):
                 warnings.warn(f"kernel library {lib} is damaged (its SHA-256 does not match); it is compiled again", CacheWarning, stacklevel=4)
                 lib.unlink(missing_ok=True)
         if not lib.exists():
-            sums.unlink(missing_ok=True)
-            error = _compile_c(cc, src, lib)
+            error = _compile_c(cc, src, lib, sums)
             if error is not None:
                 C_BUILD_ERROR = f"{lib.name}: {error}"
                 return None
-            write_text(sums, hashlib.sha256(lib.read_bytes()).hexdigest() + "\n")
         try:
             return ctypes.CDLL(str(lib))
         except OSError as e:  # e.g. a library of another architecture in a shared cache
@@ -720,9 +718,11 @@ def _c_library(mod, path: Path):
 C_OPT_LIMIT = 200_000
 
 
-def _compile_c(cc: str, src: str, lib: Path) -> str | None:
-    """Compile ``src`` into the shared library ``lib`` (atomically); the
-    compiler's complaint when it fails.  ``-O2`` (``-O0`` above
+def _compile_c(cc: str, src: str, lib: Path, sums: Path) -> str | None:
+    """Compile ``src`` into the shared library ``lib`` (atomically; its
+    SHA-256 is written to ``sums`` first, so that another process that finds
+    the library finds its checksum too); the compiler's complaint when it
+    fails.  ``-O2`` (``-O0`` above
     :data:`C_OPT_LIMIT` characters) without ``-ffast-math``: IEEE
     arithmetic as in the Numba kernels (``error_model='numpy'``), so that
     the loops' checks for non-finite values see what happened."""
@@ -739,6 +739,7 @@ def _compile_c(cc: str, src: str, lib: Path) -> str | None:
                 res = subprocess.run([cc, opt, "-fPIC", "-shared", "-o", str(tmp), str(c_file), "-lm"], capture_output=True, text=True, timeout=600)
                 if res.returncode != 0:
                     raise RuntimeError((res.stderr or res.stdout).strip().splitlines()[-1:] or ["failed"])
+                write_text(sums, hashlib.sha256(tmp.read_bytes()).hexdigest() + "\n")
         except (OSError, RuntimeError, subprocess.SubprocessError) as e:
             return " ".join(str(e).split())[:300]
     return None

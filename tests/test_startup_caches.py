@@ -244,3 +244,26 @@ def test_a_derivative_is_known_by_its_name(monkeypatch):
     assert jets.diff_t(symbol("x_d_ddot") * symbol("x_d_dot"), [x]) == symbol("x_d_d3") * symbol("x_d_dot") + symbol("x_d_ddot") ** 2
     assert (jets.base_of(symbol("z_d_d4")), jets.order_of(symbol("z_d_d4"))) == (symbol("z_d"), 4)
     assert jets.order_of(symbol("x_d")) == 0 and jets.order_of(symbol("s_hat")) == 0 and jets.order_of(symbol("a_d1")) == 0
+
+
+def test_a_comparison_figure_drawn_by_the_worker_equals_the_one_drawn_here(tmp_path, monkeypatch):
+    from PIL import Image
+
+    from servodae.report import html
+    from servodae.report import plotting as P
+
+    crane = servodae.models.planar()
+    sol = servodae.solve(crane, "be-redundant", dt=0.1)
+    ref = crane.reference
+    fine = servodae.flat_solution(crane, np.linspace(ref.t0, ref.tf, 201)).reference()
+    num = {k: sol[k] for k in sol.columns()}
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.delenv("SERVODAE_WORKERS", raising=False)
+    pool = html._worker_pool(quick=False)
+    try:
+        pool.submit(html.plot_comparison_named, "planar", num, fine, tmp_path / "there.png", title="t").result(timeout=600)
+    finally:
+        pool.shutdown()
+    P.plot_comparison(sol, fine, crane, tmp_path / "here.png", title="t")
+    a, b = (np.asarray(Image.open(tmp_path / f"{k}.png").convert("RGB")) for k in ("there", "here"))
+    assert a.shape == b.shape and np.array_equal(a, b)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import html
 import os
 import platform
@@ -265,6 +266,8 @@ class _Builder:
         self.num: dict[tuple, Any] = {}
         self.conv: dict[str, dict] = {}
         self._beyond_futures: dict[str, Any] = {}
+        self._pool = None  # the worker process, when there is one
+        self._figures: list = []  # comparison figures handed to it
         for sub in ("fig", "anim", "csv"):
             (root / sub).mkdir(parents=True, exist_ok=True)
 
@@ -357,15 +360,20 @@ class _Builder:
             for m in methods:
                 sol, _ = self.num[(st.name, m, dt)]
                 name = f"{st.name}_{m}_dt{dt:g}"
-                P.plot_comparison(
-                    sol,
+                args = (
+                    {k: sol[k] for k in ["t", *sol.columns()] if k in sol},
                     fine,
-                    crane,
                     self.root / "fig" / f"{name}.png",
+                )
+                kw = dict(
                     title=f"{st.study.title}: {m}, dt = {dt:g} s (NUM) against the flat reference (REF)",
                     num_label=f"NUM ({m}, dt = {dt:g} s)",
                     ref_label="REF (flat solution)",
                 )
+                if self._pool is not None:  # drawn by the worker when it is free (figures_done takes back the rest)
+                    self._figures.append((self._pool.submit(plot_comparison_named, st.name, *args, **kw), st.name, args, kw))
+                else:
+                    P.plot_comparison(args[0], args[1], crane, args[2], **kw)
                 sec.figures.append(
                     Figure(
                         f"fig/{name}.png",
@@ -463,6 +471,18 @@ class _Builder:
                 [f"csv/{name}.csv"],
             )
         )
+
+    def figures_done(self) -> None:
+        """Wait for the comparison figures handed to the worker; draw here
+        those it has not started."""
+        from . import plotting as P
+
+        for future, name, args, kw in self._figures:
+            if future.cancel():
+                P.plot_comparison(args[0], args[1], _catalogue_model(name), args[2], **kw)
+            else:
+                future.result()
+        self._figures.clear()
 
     def start_beyond(self, pool) -> None:
         """Hand the "beyond the paper" cases to ``pool`` (a worker process),
@@ -758,6 +778,22 @@ def _check_replaceable(out: Path) -> None:
         raise FileExistsError(f"{out} {what}: {shown}; move them elsewhere, or choose a new or empty directory for --out")
 
 
+@functools.lru_cache(maxsize=None)
+def _catalogue_model(name: str):
+    from .. import models
+
+    return models.get(name)
+
+
+def plot_comparison_named(name: str, num, ref, path, **kw) -> None:
+    """:func:`~servodae.report.plotting.plot_comparison` for the catalogue
+    model ``name``, on plain arrays: what the report's worker process draws
+    (arguments that pickle)."""
+    from . import plotting as P
+
+    P.plot_comparison(num, ref, _catalogue_model(name), path, **kw)
+
+
 def _worker_pool(quick: bool):
     """One worker process for the independent sections, on a machine with a
     second core (``SERVODAE_WORKERS=0``: none); ``None`` otherwise.  Spawned,
@@ -804,6 +840,7 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         pool = _worker_pool(quick)
         try:
             if pool is not None:
+                builder._pool = pool
                 builder.start_beyond(pool)
             bar = Progress(len(tasks) + 1, stream=stream, enabled=progress)
             builder.progress = bar
@@ -811,6 +848,7 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
                 bar.step(label)
                 fn()
                 bar.advance()
+            builder.figures_done()
         except BaseException:
             if pool is not None:  # do not wait for the worker's case: the report is not written
                 pool.shutdown(wait=False, cancel_futures=True)

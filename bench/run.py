@@ -291,60 +291,25 @@ def flat_reference(points: int, repeats: int) -> list[float]:
 
 
 # -- cold start ------------------------------------------------------------------------------------------
-def cli_command(out: str) -> tuple[list[str], str]:
-    exe = Path(sys.executable).with_name("servodae")
-    args = ["solve", "rotary", "--method", "be-redundant", "--dt", "1e-3", "--out", out]
-    if exe.exists():
-        return [str(exe), *args], "servodae " + " ".join(args)
-    try:
-        import servodae.cli.main  # noqa: F401
-
-        return [sys.executable, "-m", "servodae", *args], "python -m servodae " + " ".join(args)
-    except ImportError:
-        code = (
-            "import servodae; c = servodae.models.rotary(); "
-            f"servodae.solve(c, 'be-redundant', 1e-3).to_csv({out!r})"
-        )
-        return [sys.executable, "-c", code], "python -c (servodae CLI not available): solve + to_csv"
-
-
 def cold_start(cold_runs: int, warm_runs: int) -> tuple[float, float, float]:
-    """Whole-process times: a fresh machine (empty ``SERVODAE_CACHE`` and
-    ``SERVODAE_LOOPS_CACHE``: everything compiled, the shared loops
-    included), an empty kernel cache on a machine that has run servodae
-    before (the loops compiled once per machine; the model's kernels
-    compiled), and the second run (nothing compiled)."""
+    """Whole-process times of ``servodae solve`` (:func:`startup.measure`):
+    a fresh machine (empty ``SERVODAE_CACHE`` and ``SERVODAE_LOOPS_CACHE``:
+    everything compiled, the shared loops included), an empty kernel cache
+    on a machine that has run servodae before (the loops compiled once per
+    machine; the model's kernels compiled), and the second run (nothing
+    compiled)."""
+    from startup import SOLVE, measure
+
     tmp = Path(tempfile.mkdtemp(prefix="servodae_bench_"))
-    cmd, shown = cli_command(str(tmp / "x.csv"))
-    print(f"\nwhole process: {shown}")
-    env = dict(os.environ)
-    colds, models, warms = [], [], []
-
-    def timed(cache: Path, loops: Path, into: list, what: str) -> None:
-        env["SERVODAE_CACHE"], env["SERVODAE_LOOPS_CACHE"] = str(cache), str(loops)
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-        into.append(time.perf_counter() - t0)
-        if p.returncode != 0:
-            print(f"  {what} run failed:", p.stderr.strip().splitlines()[-1:] or p.stdout[-200:])
-
+    print(f"\nwhole process: servodae {' '.join(SOLVE('x'))}")
     try:
-        for k in range(cold_runs):
-            timed(tmp / f"cache{k}", tmp / f"loops{k}", colds, "cold")  # empty: derive, generate, compile
-        for k in range(cold_runs):
-            timed(tmp / f"model{k}", tmp / "loops0", models, "new-model")
-        for _ in range(warm_runs):
-            timed(tmp / "cache0", tmp / "loops0", warms, "cached")
+        best = measure("solve", SOLVE, tmp, cold_runs, warm_runs)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    cold, model, warm = min(colds), min(models), min(warms)
-
-    def best(xs):
-        return f"best of {len(xs)}: {', '.join(f'{c:.2f}' for c in xs)}"
-
-    print(f"  cold (fresh machine: empty SERVODAE_CACHE and SERVODAE_LOOPS_CACHE): {cold:.2f} s   ({best(colds)})")
-    print(f"  empty kernel cache (the loops compiled once per machine): {model:.2f} s   ({best(models)})")
-    print(f"  cached (second run, same cache): {warm:.2f} s   ({best(warms)})")
+    cold, model, warm = best["fresh machine"], best["empty kernel cache"], best["cached"]
+    print(f"  cold (fresh machine: empty SERVODAE_CACHE and SERVODAE_LOOPS_CACHE): {cold:.2f} s   (best of {cold_runs})")
+    print(f"  empty kernel cache (the loops compiled once per machine): {model:.2f} s   (best of {cold_runs})")
+    print(f"  cached (second run, same cache): {warm:.2f} s   (best of {warm_runs})")
     return cold, model, warm
 
 

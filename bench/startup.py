@@ -54,13 +54,21 @@ def _run(args: list[str], cache: Path, loops: Path) -> float:
     return dt
 
 
-def measure(what: str, args: list[str], tmp: Path, repeats: int) -> dict[str, float]:
+def SOLVE(out) -> list[str]:
+    """The solve of the targets, writing ``out``.csv."""
+    return ["solve", "rotary", "--method", "be-redundant", "--dt", "1e-3", "--out", str(out) + ".csv"]
+
+
+def measure(what: str, args, tmp: Path, repeats: int, warm_repeats: int | None = None) -> dict[str, float]:
+    """Best whole-process times of ``servodae <args(out)>`` in the three
+    states of the caches (``repeats`` runs each, ``warm_repeats`` cached)."""
     out = {}
     fresh = [_run(args(tmp / f"{what}-out{k}"), tmp / f"{what}-cache{k}", tmp / f"{what}-loops{k}") for k in range(repeats)]
     out["fresh machine"] = min(fresh)
     empty = [_run(args(tmp / f"{what}-out-e{k}"), tmp / f"{what}-empty{k}", tmp / f"{what}-loops0") for k in range(repeats)]
     out["empty kernel cache"] = min(empty)
-    cached = [_run(args(tmp / f"{what}-out-c{k}"), tmp / f"{what}-cache0", tmp / f"{what}-loops0") for k in range(repeats + 1)]
+    n = repeats + 1 if warm_repeats is None else warm_repeats
+    cached = [_run(args(tmp / f"{what}-out-c{k}"), tmp / f"{what}-cache0", tmp / f"{what}-loops0") for k in range(n)]
     out["cached"] = min(cached)
     return out
 
@@ -78,7 +86,7 @@ def main() -> None:
     print(f"floor of a process that imports servodae's dependencies: {floor.stdout.strip() or floor.stderr.strip()[-200:]}")
     rows = []
     try:
-        solve = measure("solve", lambda d: ["solve", "rotary", "--method", "be-redundant", "--dt", "1e-3", "--out", str(d) + ".csv"], tmp, 2)
+        solve = measure("solve", SOLVE, tmp, 2)
         rows += [("solve", k, v) for k, v in solve.items()]
         if not opts.solve:
             rep = measure("reproduce", lambda d: ["reproduce", "--no-progress", "--out", str(d)], tmp, 1)

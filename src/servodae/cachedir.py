@@ -20,7 +20,7 @@ from pathlib import Path
 
 from .io import TEMP_MARK
 
-__all__ = ["CacheWarning", "cache_dir", "loops_dir", "sealed", "damage"]
+__all__ = ["CacheWarning", "cache_dir", "loops_dir", "sealed", "damage", "read_pickle", "write_pickle"]
 
 
 class CacheWarning(RuntimeWarning):
@@ -110,3 +110,39 @@ def damage(path: Path) -> str | None:
     if data[i + len(_SEAL):].strip().decode(errors="replace") != hashlib.sha256(data[:i]).hexdigest():
         return "its content does not match its SHA-256"
     return None
+
+
+#: First line of a cached pickle, before the SHA-256 of the pickle after it.
+_PICKLE_SEAL = b"servodae pickle sha256 "
+
+
+def write_pickle(path: Path, value) -> None:
+    """``value`` pickled into ``path`` (atomically), after a first line with
+    the SHA-256 of the pickle.  Raises ``OSError`` or ``pickle``'s errors."""
+    import pickle
+
+    from .io import write_bytes
+
+    body = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+    write_bytes(path, _PICKLE_SEAL + hashlib.sha256(body).hexdigest().encode() + b"\n" + body)
+
+
+def read_pickle(path: Path) -> tuple[object, str | None]:
+    """What :func:`write_pickle` wrote to ``path``: ``(value, None)``, or
+    ``(None, why)`` when the file is missing (``why == "missing"``) or
+    damaged (truncated, edited, not a pickle of this version)."""
+    import pickle
+
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None, "missing"
+    except OSError as e:
+        return None, f"unreadable: {e.strerror}"
+    head, _, body = data.partition(b"\n")
+    if not head.startswith(_PICKLE_SEAL) or head[len(_PICKLE_SEAL) :].decode(errors="replace") != hashlib.sha256(body).hexdigest():
+        return None, "its content does not match its SHA-256"
+    try:
+        return pickle.loads(body), None
+    except Exception as e:  # whatever a pickle of another version raises
+        return None, f"{type(e).__name__}: {e}"

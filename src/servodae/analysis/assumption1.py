@@ -177,45 +177,27 @@ def _factors_key(crane: CraneProblem) -> str:
     return hashlib.sha256(f"det_factors\n{_model_key(crane, 'det_factors')}\n{here}".encode()).hexdigest()[:20]
 
 
-#: First line of a cached factor file, before the SHA-256 of the pickle after it.
-_FACTORS_SEAL = b"servodae det_factors sha256 "
-
-
 def _factors_path(key: str):
-    from ..codegen.kernels import cache_dir
+    from ..cachedir import cache_dir
 
     return cache_dir() / f"det_{key}.pkl"
 
 
 def _load_factors(key: str) -> list[DetFactor] | None:
     """The factors cached on disk beside the kernels (SymPy expressions,
-    pickled), or ``None`` when missing or damaged (then derived again)."""
-    import pickle
+    pickled by :func:`servodae.cachedir.write_pickle`), or ``None`` when
+    missing or damaged (then derived again)."""
+    from ..cachedir import read_pickle
 
-    path = _factors_path(key)
-    try:
-        data = path.read_bytes()
-    except OSError:
-        return None
-    head, _, body = data.partition(b"\n")
-    if not head.startswith(_FACTORS_SEAL) or head[len(_FACTORS_SEAL):].decode(errors="replace") != hashlib.sha256(body).hexdigest():
-        return None
-    try:
-        out = pickle.loads(body)
-    except Exception:  # a damaged entry is derived again
-        return None
-    return out if isinstance(out, list) and all(isinstance(f, DetFactor) for f in out) else None
+    out, why = read_pickle(_factors_path(key))
+    return out if why is None and isinstance(out, list) and all(isinstance(f, DetFactor) for f in out) else None
 
 
 def _store_factors(key: str, factors: list[DetFactor]) -> None:
-    import pickle
+    from ..cachedir import write_pickle
 
-    from ..io import atomic_path
-
-    body = pickle.dumps(factors, protocol=pickle.HIGHEST_PROTOCOL)
     try:
-        with atomic_path(_factors_path(key)) as tmp:
-            tmp.write_bytes(_FACTORS_SEAL + hashlib.sha256(body).hexdigest().encode() + b"\n" + body)
+        write_pickle(_factors_path(key), factors)
     except OSError:
         pass  # a cache that cannot be written only costs the derivation next time
 

@@ -101,11 +101,14 @@ __all__ = ["Kernels", "compile_dae", "cache_dir", "CacheWarning"]
 _VERSION = "1"
 
 
-class _Printer(PythonCodePrinter):
-    """Python printer that expands small integer powers into products
-    (LLVM does not do it for ``pow`` without fastmath)."""
+class _Expanded:
+    """Printer mixin: small integer powers as products (LLVM does not do it
+    for ``pow`` without fastmath, nor gcc), ``x**-1`` as a division, square
+    roots by :attr:`_SQRT`, rationals as float divisions."""
 
-    def _print_Pow(self, expr, rational=False):
+    _SQRT = "math.sqrt"
+
+    def _print_Pow(self, expr, **kw):
         b, e = expr.as_base_exp()
         if e.is_Integer and 1 < abs(int(e)) <= 6:
             base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"] + 1)
@@ -114,11 +117,15 @@ class _Printer(PythonCodePrinter):
         if e == -1:
             return f"(1.0/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'] + 1)})"
         if e == sp.Rational(1, 2):
-            return f"math.sqrt({self._print(b)})"
-        return super()._print_Pow(expr, rational=rational)
+            return f"{self._SQRT}({self._print(b)})"
+        return super()._print_Pow(expr, **kw)
 
     def _print_Rational(self, expr):
-        return f"({float(expr.p)}/{float(expr.q)})"
+        return f"({float(expr.p)!r}/{float(expr.q)!r})"
+
+
+class _Printer(_Expanded, PythonCodePrinter):
+    """The Python (Numba) kernels' printer."""
 
 
 def _numba_files(path: Path) -> list[Path]:
@@ -228,24 +235,11 @@ def _function(
 _C_TYPES = {"c0": "double", "k": "int64_t"}
 
 
-class _CPrinter(C99CodePrinter):
-    """C99 printer with the same expansions as :class:`_Printer` (small
-    integer powers as products) and floats printed to round-trip."""
+class _CPrinter(_Expanded, C99CodePrinter):
+    """The C twin's printer: the same expansions as :class:`_Printer`, and
+    numbers printed as doubles that round-trip."""
 
-    def _print_Pow(self, expr):
-        b, e = expr.as_base_exp()
-        if e.is_Integer and 1 < abs(int(e)) <= 6:
-            base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"] + 1)
-            prod = "*".join([base] * abs(int(e)))
-            return f"({prod})" if e > 0 else f"(1.0/({prod}))"
-        if e == -1:
-            return f"(1.0/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'] + 1)})"
-        if e == sp.Rational(1, 2):
-            return f"sqrt({self._print(b)})"
-        return super()._print_Pow(expr)
-
-    def _print_Rational(self, expr):
-        return f"({float(expr.p)!r}/{float(expr.q)!r})"
+    _SQRT = "sqrt"
 
     def _print_Integer(self, expr):
         return f"{float(expr)!r}" if abs(int(expr)) < 2**53 else super()._print_Integer(expr)
@@ -266,7 +260,7 @@ def _c_print(printer: _CPrinter, e) -> str:
 
 
 def _c_signature(name: str, args: Sequence[str], static: bool = False) -> str:
-    params = ", ".join(f"{_C_TYPES.get(a, 'double *')} {a}" if _C_TYPES.get(a) else f"double *{a}" for a in args)
+    params = ", ".join(f"{_C_TYPES[a]} {a}" if a in _C_TYPES else f"double *{a}" for a in args)
     return f"{'static inline int64_t' if static else 'int64_t'} {name}({params})"
 
 

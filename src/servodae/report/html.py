@@ -371,7 +371,7 @@ class _Builder:
                     ref_label="REF (flat solution)",
                 )
                 if self._pool is not None:  # drawn by the worker when it is free (figures_done takes back the rest)
-                    self._figures.append((self._pool.submit(plot_comparison_named, st.name, *args, **kw), st.name, args, kw))
+                    self._figures.append((self._pool.submit(plot_comparison_named, st.name, *args, **kw), crane, args, kw))
                 else:
                     P.plot_comparison(args[0], args[1], crane, args[2], **kw)
                 sec.figures.append(
@@ -477,11 +477,8 @@ class _Builder:
         those it has not started."""
         from . import plotting as P
 
-        for future, name, args, kw in self._figures:
-            if future.cancel():
-                P.plot_comparison(args[0], args[1], _catalogue_model(name), args[2], **kw)
-            else:
-                future.result()
+        for future, crane, args, kw in self._figures:
+            _here_or_there(future, lambda: P.plot_comparison(args[0], args[1], crane, args[2], **kw))
         self._figures.clear()
 
     def start_beyond(self, pool) -> None:
@@ -496,10 +493,7 @@ class _Builder:
 
     def beyond(self, case, sec: Section, beyond) -> None:
         """A problem of the seed's Sects. 2-4 outside its two cranes (:mod:`.beyond`)."""
-        future = self._beyond_futures.get(case.name)
-        if future is not None and future.cancel():  # the worker has not started it: done here, sooner
-            future = None
-        res = future.result() if future is not None else beyond.run_case(case, self.root)
+        res = _here_or_there(self._beyond_futures.get(case.name), lambda: beyond.run_case(case, self.root))
         sec.intro = res["intro"]
         for path, cap, csvs in res["figures"]:
             sec.figures.append(Figure(path, cap, csvs))
@@ -776,6 +770,14 @@ def _check_replaceable(out: Path) -> None:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
         what = "holds files that servodae reproduce did not write" if (out / MARKER).exists() else f"is not a servodae report (no {MARKER} manifest)"
         raise FileExistsError(f"{out} {what}: {shown}; move them elsewhere, or choose a new or empty directory for --out")
+
+
+def _here_or_there(future, here: Callable[[], Any]):
+    """The worker's result of ``future``; or ``here()`` when there is no
+    worker or it has not started the task yet (done here, sooner)."""
+    if future is None or future.cancel():
+        return here()
+    return future.result()
 
 
 @functools.lru_cache(maxsize=None)

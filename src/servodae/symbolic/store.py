@@ -8,8 +8,9 @@ hashes everything the derivation depends on (:func:`model_key`: the model's
 symbolic blocks and names, the values that steer its pivots, and the source of
 the derivation code), so that a second process loads it (0.2 s) instead.
 
-A file holds the SHA-256 of its pickle before the pickle; a file that does not
-match, or does not unpickle, is removed with one
+A file holds the SHA-256 of its pickle before the pickle
+(:func:`servodae.cachedir.write_pickle`); a file that does not match, or
+does not unpickle, is removed with one
 :class:`~servodae.cachedir.CacheWarning` and derived again.  The DAEs
 of a result are stored without their ``problem`` (it is the problem the
 caller passes, attached again on load); a result that refers to another
@@ -115,32 +116,26 @@ def stored(problem, what: str, build: Callable[[], _T], *, with_params: bool = F
         The derivation depends on the parameter values (pivots chosen at
         sample points).
     """
-    from ..cachedir import CacheWarning, cache_dir
-    from ..io import write_bytes
+    from ..cachedir import CacheWarning, cache_dir, read_pickle, write_pickle
 
     try:
         path = cache_dir() / f"sym_{model_key(problem, what, with_params=with_params)}.pkl"
     except Exception:  # a reference that cannot be evaluated at t0 says so elsewhere
         return build()
-    if path.exists():
-        why = None
+    record, why = read_pickle(path)
+    if why is None:
         try:
-            data = path.read_bytes()
-            digest, payload = data[:64], data[64:]
-            if digest.decode(errors="replace") != hashlib.sha256(payload).hexdigest():
-                why = "its content does not match its SHA-256"
-            else:
-                return _attach(pickle.loads(payload), problem)
-        except Exception as e:  # unreadable, or a pickle of another version
+            return _attach(record, problem)
+        except Exception as e:  # a record of another shape
             why = f"{type(e).__name__}: {e}"
+    if why != "missing":
         warnings.warn(f"cached derivation {path} is damaged ({why}); it is derived again", CacheWarning, stacklevel=2)
         path.unlink(missing_ok=True)
     value = build()
     record = _detach(value, problem)
     if record is not None:
         try:
-            payload = pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL)
-            write_bytes(path, hashlib.sha256(payload).hexdigest().encode() + payload)
+            write_pickle(path, record)
         except (OSError, pickle.PicklingError, TypeError, AttributeError):
             pass  # a read-only cache, or an expression that does not pickle: derived again next time
     return value

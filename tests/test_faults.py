@@ -31,9 +31,18 @@ def _temporaries(folder: Path) -> list[Path]:
 
 
 def _size(p: Path) -> int:
+    """Bytes in the temporary ``p`` (a file, or a directory of them) so far;
+    a file the run renames or removes meanwhile counts as empty."""
+
+    def size(f: Path) -> int:
+        try:
+            return f.stat().st_size if f.is_file() else 0
+        except FileNotFoundError:
+            return 0
+
     if p.is_dir():
-        return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
-    return p.stat().st_size
+        return sum(size(f) for f in p.rglob("*"))
+    return size(p)
 
 
 def _kill_while_writing(proc: subprocess.Popen, folder: Path, sig: int, min_bytes: int, timeout: float = 240) -> subprocess.CompletedProcess:

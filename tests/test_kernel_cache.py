@@ -43,6 +43,8 @@ SCRIPT = textwrap.dedent(
         gam = np.array([[0.01, 0.0], [0.04, 0.0]])  # x = t^2 at t = 0.1, 0.2
         k.module.bdf_run(np.array([1.0, -1.0]), 0.1, np.array([[0.0, 0.0, 0.0]] * 2), gam, np.zeros(0), 1e-10, 25, Y, info, finfo, st)
         print(info[0], Y[:, 0].round(12).tolist())
+    import sys  # C kernels run by the C loops: Numba is never imported
+    assert ("numba" in sys.modules) == (k.module._LOOPS == "Numba"), (k.module._LOOPS, "numba" in sys.modules)
     """
 )
 #: The residual of the pushed mass at that point: x' - x_dot, x_dot' - u, x - g.
@@ -119,6 +121,8 @@ def seeded_c(tmp_path_factory) -> Path:
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert list(cache.glob("k_*.so")) and list(cache.glob("k_*.so.sha256"))
     assert not list((cache / "__pycache__").glob("k_*.nbc"))  # no Numba kernel compiled
+    assert list(cache.glob("runtime_*.so")) and list(cache.glob("runtime_*.so.sha256"))  # the C loops
+    assert not list((cache / "__pycache__").glob("loops_*.nbc"))  # and no Numba loop
     return cache
 
 
@@ -126,6 +130,8 @@ C_DAMAGE = {
     "truncated library": ("k_*.so", _truncate),
     "garbled library": ("k_*.so", _garble),
     "emptied checksum": ("k_*.so.sha256", lambda p: p.write_text("")),
+    "truncated loop library": ("runtime_*.so", _truncate),
+    "garbled loop library": ("runtime_*.so", _garble),
 }
 
 

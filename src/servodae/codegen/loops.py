@@ -1,4 +1,9 @@
-"""The compiled time loops, shared by every model.
+"""The compiled time loops, shared by every model (Numba).
+
+These run the Numba kernels; with the kernels in C the C twin of this file,
+``runtime.c`` (:mod:`.runtime`), runs them instead, statement for statement
+the same (the same numbers bit for bit, ``tests/test_runtime.py``): a change
+here is a change there.
 
 The loops take the generated kernels of a model (:mod:`.kernels`) as
 Numba first-class functions (``types.FunctionType``) and the model's sizes

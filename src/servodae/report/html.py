@@ -864,7 +864,11 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         backend = f"generated C compiled by {cc}" if cc and kernels.C_BUILD_ERROR is None else "Numba" + (
             f" (the C build failed: {kernels.C_BUILD_ERROR})" if kernels.C_BUILD_ERROR else " (no C compiler)"
         )
-        cold = f"compiled kernels ({backend}) cached in {kernels.cache_dir()}."
+        from ..codegen import runtime
+
+        lib = runtime.runtime()
+        loops = "in C" if lib is not None else "in Numba" + (f" (the C build failed: {runtime.RUNTIME_ERROR})" if runtime.RUNTIME_ERROR else "")
+        cold = f"compiled kernels ({backend}) cached in {kernels.cache_dir()}; time loops {loops}."
         builder.write_html(time.perf_counter() - t_start, cold)
         bar.finish(f"done in {time.perf_counter() - t_start:.1f} s: {out / 'index.html'}")
     return out / "index.html", time.perf_counter() - t_start

@@ -142,7 +142,14 @@ class PiecewisePolynomial(Trajectory):
                 packed[:, : c.shape[-1], j, :] = c.transpose(0, 2, 1)
             self._packed = packed.reshape(self._breaks.size - 1, deg + 1, (deg + 1) * self.dim)
         out = np.zeros((times.size, (order + 1) * self.dim))
-        _pp_kernel(times.size)(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
+        from ..codegen import runtime
+
+        lib = runtime.runtime()
+        if lib is not None and times.size < PARALLEL_C_MAX:  # the C loop (no Numba in the process)
+            self._breaks = np.ascontiguousarray(self._breaks, dtype=float)
+            runtime.pp_jets(lib, self._breaks, self._packed, np.ascontiguousarray(times), min(order, self.degree), self.dim, out)
+        else:
+            _pp_kernel(times.size)(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
         return out
 
     @classmethod
@@ -382,6 +389,10 @@ _point = None  # the compiled _pp_point, once the kernels are compiled
 #: few points, and step-by-step callers (the Radau reference of a problem
 #: with internal dynamics) call it ten thousand times.
 PARALLEL_MIN = 4096
+#: With the C loops (:mod:`servodae.codegen.runtime`) grids of fewer points
+#: are evaluated by their serial C loop, which needs no Numba in the process;
+#: longer ones by Numba's threads on both cores.
+PARALLEL_C_MAX = 200_000
 
 
 def _pp_point(breaks, packed, tn, order, dim, row):  # compiled by _pp_kernel

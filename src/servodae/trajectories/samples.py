@@ -23,6 +23,12 @@ GROWTH = 1.5
 
 #: The stated bound is this multiple of the measured disagreement.
 SAFETY = 2.0
+#: The round-off of evaluating a derivative of the fit, in units of
+#: ``eps max|y| (k M / T)^j``, added to the bound: smooth data fitted by
+#: neighbouring splines that agree to a few ulps gave a bound of 40 eps on
+#: the values of ``exp(-t)``, whose evaluation (the spline in monomial form
+#: against NumPy's ``exp``) is off by 43 eps (NumPy 2.4).
+EVAL_ROUNDOFF = 100.0
 
 #: Fewest samples per spline coefficient (a fit, not an interpolation).
 SAMPLES_PER_PIECE = 2
@@ -61,7 +67,10 @@ def from_samples(
     S_(i+1)|)`` (the coarser one is worse by truncation, the finer by noise),
     for every derivative ``j = 0..m`` and component, at the samples and the
     midpoints.  The fit with the smallest relative disagreement is returned,
-    with the bound ``2 e`` on each derivative (:attr:`error_bound`).
+    with the bound ``2 e`` on each derivative plus the round-off of
+    evaluating it, ``100 eps max|y_i| (k M / T)^j`` (:attr:`error_bound`;
+    on smooth data the fits can agree to a few ulps, closer than the
+    monomial form of the spline evaluates).
 
     It is accepted only if, for every ``j <= m`` and component ``i``,
     ::
@@ -195,6 +204,7 @@ def from_samples(
             "(rest_to_rest, waypoint_path)"
         )
     path = PiecewisePolynomial.from_bspline(spline)
-    path.error_bound = error
+    orders = np.arange(m + 1)[:, None]
+    path.error_bound = error + EVAL_ROUNDOFF * eps * magnitude[None, :] * (k * pieces / span) ** orders
     path.fit_pieces = pieces
     return path

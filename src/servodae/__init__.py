@@ -31,61 +31,104 @@ package per stage:
 70.0
 """
 
-# errors
-from .errors import (
-    AssumptionError,
-    ConvergenceError,
-    DimensionError,
-    InconsistentInitialValuesError,
-    InfeasibleTrajectoryError,
-    ModelError,
-    ParameterError,
-    ServoDAEError,
-    SplitError,
-    Status,
-    TrajectorySmoothnessError,
-)
+# The public names, imported on first use (PEP 562): ``import servodae``
+# costs NumPy alone, and a command that finds its work planned
+# (:mod:`servodae.plan`) never imports SymPy (0.3-0.4 s of a cached solve).
+_LAZY = {
+    "AssumptionError": ".errors",
+    "ConvergenceError": ".errors",
+    "DimensionError": ".errors",
+    "InconsistentInitialValuesError": ".errors",
+    "InfeasibleTrajectoryError": ".errors",
+    "ModelError": ".errors",
+    "ParameterError": ".errors",
+    "ServoDAEError": ".errors",
+    "SplitError": ".errors",
+    "Status": ".errors",
+    "TrajectorySmoothnessError": ".errors",
+    "DAE": ".symbolic",
+    "Equation": ".symbolic",
+    "derivative": ".symbolic",
+    "diff_t": ".symbolic",
+    "symbol": ".symbolic",
+    "Condition": ".problems",
+    "CraneProblem": ".problems",
+    "ServoProblem": ".problems",
+    "lagrange_equations": ".problems",
+    "NoConditionsWarning": ".problems.crane",
+    "rope_conditions": ".problems.crane",
+    "from_mechanics": ".problems.mechanics",
+    "PiecewisePolynomial": ".trajectories",
+    "Trajectory": ".trajectories",
+    "derivative_path": ".trajectories",
+    "from_samples": ".trajectories",
+    "rest_to_rest": ".trajectories",
+    "waypoint_path": ".trajectories",
+    "REDUCTIONS": ".reductions",
+    "Reduction": ".reductions",
+    "crane_blocks": ".reductions",
+    "extend": ".reductions",
+    "extended_form": ".reductions",
+    "flat_form": ".reductions",
+    "hessenberg_form": ".reductions",
+    "index5_form": ".reductions",
+    "minimal_form": ".reductions",
+    "minimal_form_from_extended": ".reductions",
+    "minimal_index5_form": ".reductions",
+    "projection_form": ".reductions",
+    "redundant_form": ".reductions",
+    "Formulation": ".formulations",
+    "formulation": ".formulations",
+    "BDF": ".integrators",
+    "INTEGRATORS": ".integrators",
+    "BackwardEuler": ".integrators",
+    "BlockSolve": ".integrators",
+    "Integrator": ".integrators",
+    "RadauIIA": ".integrators",
+    "FlatReference": ".reference",
+    "Solution": ".solution",
+    "METHOD_SPECS": ".solving",
+    "MethodSpec": ".solving",
+    "RoundoffWarning": ".solving",
+    "default_method": ".solving",
+    "flat_solution": ".solving",
+    "integrate": ".solving",
+    "roundoff_floor": ".solving",
+    "solve": ".solving",
+    "Assumption1Report": ".analysis",
+    "Realization": ".analysis",
+    "analyze": ".analysis",
+    "check_assumption1": ".analysis",
+    "check_feasibility": ".analysis",
+    "differentiation_index": ".analysis",
+    "realization": ".analysis",
+    "Verification": ".verification",
+    "control_errors": ".verification",
+    "verify": ".verification",
+    "compare_projection": ".studies",
+    "sweep": ".studies.sweep",
+    "models": ".models",
+}
 
-# symbolic building blocks and problems
-from .symbolic import DAE, Equation, derivative, diff_t, symbol
-from .problems import Condition, CraneProblem, ServoProblem, lagrange_equations
-from .problems.crane import NoConditionsWarning, rope_conditions
-from .problems.mechanics import from_mechanics
-from .trajectories import PiecewisePolynomial, Trajectory, derivative_path, from_samples, rest_to_rest, waypoint_path
 
-# reductions
-from .reductions import (
-    REDUCTIONS,
-    Reduction,
-    crane_blocks,
-    extend,
-    extended_form,
-    flat_form,
-    hessenberg_form,
-    index5_form,
-    minimal_form,
-    minimal_form_from_extended,
-    minimal_index5_form,
-    projection_form,
-    redundant_form,
-)
+def __getattr__(name: str):
+    import importlib
+    import importlib.util
 
-# compiled formulations and integrators
-from .formulations import Formulation, formulation
-from .integrators import BDF, INTEGRATORS, BackwardEuler, BlockSolve, Integrator, RadauIIA
-from .reference import FlatReference
+    where = _LAZY.get(name)
+    if where is None:  # a subpackage, as ``servodae.reductions`` was after ``import servodae``
+        if name.startswith("_") or importlib.util.find_spec(f"{__name__}.{name}") is None:
+            raise AttributeError(f"module 'servodae' has no attribute {name!r}")
+        where = "." + name
+    mod = importlib.import_module(where, __name__)
+    value = mod if where == "." + name else getattr(mod, name)
+    globals()[name] = value
+    return value
 
-# solving and results
-from .solution import Solution
-from .solving import METHOD_SPECS, MethodSpec, RoundoffWarning, default_method, flat_solution, integrate, roundoff_floor, solve
 
-# analysis, verification, studies
-from .analysis import Assumption1Report, Realization, analyze, check_assumption1, check_feasibility, differentiation_index, realization
-from .verification import Verification, control_errors, verify
-from .studies import compare_projection
-from .studies.sweep import sweep
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
-from . import models
 
 __version__ = "0.1.0"
 

@@ -12,7 +12,7 @@ in :data:`SIGNATURES`, and cached on disk (``cache=True``): a new model or
 form costs the compilation of its own kernels only.  This file is copied,
 sealed like a kernel module, into the machine's loop cache
 (:func:`servodae.cachedir.loops_dir`, ``~/.cache/servodae/loops`` or
-``$SERVODAE_LOOPS_CACHE``; :func:`servodae.codegen.kernels.generic_loops`),
+``$SERVODAE_LOOPS_CACHE``; :func:`servodae.codegen.loader.generic_loops`),
 so its Numba files are checked and healed like a kernel's, and a new kernel
 cache (``SERVODAE_CACHE``) finds the loops compiled.
 

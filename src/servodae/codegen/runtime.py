@@ -4,7 +4,7 @@
 ``runtime_<sha>.so`` in :func:`~servodae.cachedir.loops_dir` (its SHA-256
 beside it, checked on every load, like a kernel library) and loads it with
 ``ctypes``; the kernel modules bind them to their kernels'
-addresses (:func:`servodae.codegen.kernels._attach_loops`), with the same
+addresses (:func:`servodae.codegen.loader._attach_loops`), with the same
 arguments as their Numba twins in :mod:`.loops`.
 
 Which loops a module gets (measured, ``bench/README.md``): with the kernels

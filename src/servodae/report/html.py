@@ -858,11 +858,11 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         if pool is not None:
             pool.shutdown()
         bar.step("index.html")
-        from ..codegen import kernels
+        from ..codegen import kernels, loader
 
         cc = kernels.c_compiler()
-        backend = f"generated C compiled by {cc}" if cc and kernels.C_BUILD_ERROR is None else "Numba" + (
-            f" (the C build failed: {kernels.C_BUILD_ERROR})" if kernels.C_BUILD_ERROR else " (no C compiler)"
+        backend = f"generated C compiled by {cc}" if cc and loader.C_BUILD_ERROR is None else "Numba" + (
+            f" (the C build failed: {loader.C_BUILD_ERROR})" if loader.C_BUILD_ERROR else " (no C compiler)"
         )
         from ..codegen import runtime
 

@@ -10,7 +10,10 @@ Three states of the caches, each in its own temporary directories:
 * empty kernel cache: the shared loops compiled (they are compiled once per
   machine, ``~/.cache/servodae/loops``), the model's kernels and derivations
   not;
-* cached: the second run on the same caches.
+* cached: the second run on the same caches (a solve then finds its plan,
+  :mod:`servodae.plan`, and imports neither SymPy nor Numba);
+* cached, plans off: the same with ``SERVODAE_PLANS=0`` (the model and its
+  checks derived again from the cached kernels and functions).
 
 Commands: ``servodae solve rotary --method be-redundant --dt 1e-3 --out
 x.csv`` (best of 3 when cached, of 2 otherwise) and ``servodae reproduce``
@@ -44,8 +47,8 @@ print(f"numpy {t1 - t0:.2f} s, sympy {t2 - t1:.2f} s, numba import {t3 - t2:.2f}
 """
 
 
-def _run(args: list[str], cache: Path, loops: Path) -> float:
-    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(loops))
+def _run(args: list[str], cache: Path, loops: Path, **extra: str) -> float:
+    env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(loops), **extra)
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "servodae", *args], env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t0
@@ -70,6 +73,9 @@ def measure(what: str, args, tmp: Path, repeats: int, warm_repeats: int | None =
     n = repeats + 1 if warm_repeats is None else warm_repeats
     cached = [_run(args(tmp / f"{what}-out-c{k}"), tmp / f"{what}-cache0", tmp / f"{what}-loops0") for k in range(n)]
     out["cached"] = min(cached)
+    if what == "solve":  # the same without the solve plan (servodae.plan): the model derived again
+        off = [_run(args(tmp / f"{what}-out-p{k}"), tmp / f"{what}-cache0", tmp / f"{what}-loops0", SERVODAE_PLANS="0") for k in range(n)]
+        out["cached, plans off"] = min(off)
     return out
 
 

@@ -56,7 +56,8 @@ def test_too_few_points_for_the_implied_spline_lower_its_degree(planar):
 def test_solve_prints_the_error_between_grid_points_and_warns(capsys):
     assert main(["solve", "planar", "--dt", "1.5", "--verify"]) == 0
     out, err = capsys.readouterr()
-    assert "F_t 4.24 N, M_w 6.19 N m, s 0 m, l 8.88e-16 m (at the 3 grid points)" in out
+    at_grid = re.search(r"F_t 4.24 N, M_w 6.19 N m, s ([0-9.e+-]+) m, l ([0-9.e+-]+) m \(at the 3 grid points\)", out)
+    assert at_grid and max(map(float, at_grid.groups())) < 1e-14  # the coordinates exact to round-off
     between = re.search(r"between the grid points \(linear interpolation, as the method implies; at \d+ times\): F_t ([0-9.e+]+) N", out)
     assert between and float(between.group(1)) > 400
     assert "max load deviation: 5.62 m" in out

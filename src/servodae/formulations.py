@@ -14,18 +14,22 @@ from __future__ import annotations
 
 import json
 import warnings
-from typing import Callable, Mapping
+from typing import TYPE_CHECKING, Callable, Mapping
 
 import numpy as np
-import sympy as sp
 
-from .codegen.kernels import CacheWarning, cache_dir, compile_dae, load_kernels
+from .cachedir import CacheWarning, cache_dir
+from .codegen.loader import load_kernels
 from .io import write_text
 from .errors import ModelError
-from .problems import ServoProblem
-from .reductions import REDUCTIONS, crane_blocks, get_reduction
-from .symbolic import DAE, derivative, symbol
-from .symbolic.store import model_key
+
+if TYPE_CHECKING:
+    from .problems import ServoProblem
+    from .symbolic import DAE
+
+# SymPy, the problems and the reductions are imported where a formulation is
+# derived, not to bind a cached one: a planned solve (servodae.plan) binds
+# formulations from their records without them.
 
 __all__ = ["Formulation", "formulation"]
 
@@ -35,6 +39,10 @@ def formulation(problem, name: str) -> "Formulation":
     :data:`servodae.reductions.REDUCTIONS`) of ``problem`` (memoized per
     process, and on disk: a second process neither derives nor compiles
     again)."""
+    if getattr(problem, "planned", False):  # a problem of a solve plan: its formulations are records
+        return problem.formulation(name)
+    from .reductions import get_reduction
+
     reduction = get_reduction(name)
     cache = problem.cache("_formulations", dict)
     if name not in cache:
@@ -50,6 +58,8 @@ def _model_key(crane, form: str) -> str:
     numerically at ``t0`` with them, so another parameter set may give
     another DAE (the planar crane with reversed gravity does), and a record
     derived for one set must not serve another."""
+    from .symbolic.store import model_key
+
     return model_key(crane, form, with_params=True)
 
 
@@ -103,16 +113,44 @@ class Formulation:
                 write_text(meta_path, json.dumps(meta))
         self._bind(meta)
 
+    @classmethod
+    def from_record(cls, problem, form: str, record: dict) -> "Formulation":
+        """The formulation ``form`` of ``problem`` bound from its metadata
+        ``record`` (:attr:`record`, what is kept beside the kernels), without
+        deriving anything: a planned solve (:mod:`servodae.plan`)."""
+        self = cls.__new__(cls)
+        self.crane = self.problem = problem
+        self.form = form
+        self._dae = None
+        self.params = problem.param_values()
+        self.kernels = load_kernels(record["kernel"], record["outputs"], record["conditions"])
+        self._bind(record)
+        return self
+
     @property
-    def dae(self) -> DAE:
+    def dae(self) -> "DAE":
         """The symbolic DAE (derived on first access after a cache hit)."""
         if self._dae is None:
+            from .reductions import REDUCTIONS
+
             self._dae = REDUCTIONS[self.form].build(self.crane)
         return self._dae
 
     @property
-    def servo(self) -> ServoProblem | None:
+    def servo(self) -> "ServoProblem | None":
+        from .problems import ServoProblem
+
         return self.dae.problem if isinstance(self.dae.problem, ServoProblem) else None
+
+    @property
+    def meanings(self) -> list:
+        """Per step unknown, the physical quantity it stands for (a symbol:
+        ``s``, ``s'``, a dummy's meaning)."""
+        if self._meanings is None:
+            from .symbolic import symbol
+
+            self._meanings = [symbol(n) for n in self.record["meanings"]]
+        return self._meanings
 
     @classmethod
     def from_dae(cls, dae: DAE, params: Mapping | None = None, jets: Callable | None = None) -> "Formulation":
@@ -150,6 +188,8 @@ class Formulation:
         self.crane = self.problem = None
         self.form = None
         self._dae = dae
+        from .symbolic import symbol
+
         values = {symbol(k) if isinstance(k, str) else k: float(v) for k, v in (params or {}).items()}
         missing = [s.name for s in dae.param_symbols if s not in values]
         if missing:
@@ -163,6 +203,8 @@ class Formulation:
 
     def _meta(self, outputs, conditions, remedies=()) -> dict:
         """Compile the kernels and describe them (names, labels, outputs)."""
+        from .codegen.kernels import compile_dae
+
         dae = self.dae
         self.kernels = compile_dae(dae, outputs, conditions)
         nq = len(dae.q)
@@ -183,6 +225,8 @@ class Formulation:
         )
 
     def _bind(self, meta: dict) -> None:
+        self.record = meta
+        self._meanings = None
         self.gamma_order = meta.get("gamma_order", 4)
         if self.problem is not None:
             order = self.gamma_order
@@ -191,7 +235,6 @@ class Formulation:
         self.index = meta["index"]
         self.nq = meta["nq"]
         self.variable_names = meta["variables"]
-        self.meanings = [symbol(n) for n in meta["meanings"]]
         self.equation_names = meta["equations"]
         self.equation_labels = meta["labels"]
         self.output_names = meta["outputs"]
@@ -201,6 +244,9 @@ class Formulation:
 
     def _derive(self) -> dict:
         """Outputs and conditions of the problem in this DAE's unknowns, then compile."""
+        from .problems import ServoProblem
+        from .symbolic import derivative
+
         crane, dae = self.crane, self.dae
         rel = self._relations()
         known = set(dae.variables)
@@ -222,6 +268,12 @@ class Formulation:
 
     # -- symbolic relations ----------------------------------------------------
     def _relations(self) -> dict:
+        import sympy as sp
+
+        from .problems import ServoProblem
+        from .reductions import crane_blocks
+        from .symbolic import derivative
+
         crane, dae = self.crane, self.dae
         rel: dict = {}
         for dummy, meaning in dae.dummies.items():
@@ -252,6 +304,8 @@ class Formulation:
 
     @staticmethod
     def _resolve(expr, rel: dict):
+        import sympy as sp
+
         e = sp.sympify(expr)
         for _ in range(4):
             new = e.xreplace(rel)

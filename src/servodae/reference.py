@@ -6,16 +6,21 @@ it (:func:`servodae.solving.solve`).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import sympy as sp
 
 from .errors import ConvergenceError, ModelError
 from .formulations import formulation
 from .integrators import BlockSolve
 from .integrators.base import check_status
-from .problems import CraneProblem, ServoProblem
-from .symbolic import derivative
-from .symbolic import matrix_function as _matrix_function
+
+if TYPE_CHECKING:
+    from .problems import CraneProblem
+
+# The problems and SymPy are imported where a reference is built from a
+# problem, not to solve one: a planned solve (servodae.plan) runs
+# FlatReference.solve without them.
 
 __all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "minimal_coordinates"]
 
@@ -32,6 +37,11 @@ class _Reference:
     form: object
 
     def _guess(self) -> np.ndarray:
+        if getattr(self.crane, "planned", False):  # kept by the plan
+            return self.crane.flat_guess.copy()
+        from .problems import ServoProblem
+        from .symbolic import derivative
+
         st = {}
         coords = self.crane.mu if isinstance(self.crane, ServoProblem) else self.crane.p
         for s in coords:
@@ -69,6 +79,8 @@ class FlatReference(_Reference):
     """
 
     def __init__(self, crane):
+        from .problems import CraneProblem, ServoProblem
+
         if isinstance(crane, ServoProblem):
             if crane.reference is None:
                 raise ModelError("the problem has no reference trajectory")
@@ -252,6 +264,9 @@ def _continuation(form, t, gam, guess, cols, level, budget, first=None, parent=n
 def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
     """Consistent values ``symbol -> value`` from row ``k`` of the flat
     solution ``vals`` (by name) and the reference jets at that time."""
+    from .problems import ServoProblem
+    from .symbolic import derivative
+
     st = {}
     if isinstance(crane, ServoProblem):
         for s in crane.mu:
@@ -286,6 +301,11 @@ def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
 
 def _lambdified(crane: CraneProblem):
     """``phi``, ``Dphi`` and ``d/dt(Dphi) mu'`` (20) of the coordinate map (15), vectorized."""
+    import sympy as sp
+
+    from .symbolic import derivative
+    from .symbolic import matrix_function as _matrix_function
+
     def build():
         mu, phi = crane.minimal
         Dphi = phi.jacobian(sp.Matrix(mu))
@@ -614,6 +634,10 @@ def exact_reference(problem, initial: dict | None = None):
     differentially flat, :class:`InternalDynamicsReference` for a crane with
     internal dynamics (``a < n - a``) or a servo problem whose index-1 form
     keeps differential coordinates."""
+    if getattr(problem, "planned", False):  # a problem of a solve plan: flat, its reference kept
+        return problem.exact_reference()
+    from .problems import CraneProblem, ServoProblem
+
     if isinstance(problem, CraneProblem) and problem.a < len(problem.p):
         return InternalDynamicsReference(problem, initial)
     if isinstance(problem, ServoProblem) and formulation(problem, "flat").nq:  # not flat: internal dynamics

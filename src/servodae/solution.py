@@ -14,7 +14,6 @@ import numpy as np
 from .errors import ServoDAEError
 from .formulations import formulation
 from .io import atomic_path, write_csv
-from .problems import ServoProblem
 from .reference import exact_reference, minimal_coordinates
 
 __all__ = ["Solution", "write_csv"]
@@ -65,7 +64,7 @@ class Solution:
         """Column order: ``t``, crane and load coordinates, controls,
         multipliers, velocities, then the rest (dummies, minimal coordinates)."""
         c = self.problem
-        if isinstance(c, ServoProblem):
+        if c.kind == "servo":
             head = [s.name for s in c.mu + c.u] + [f"{s.name}_dot" for s in c.mu]
         else:
             head = [s.name for s in c.p + c.x + c.u + c.lam] + [f"{s.name}_dot" for s in c.p + c.x]
@@ -86,7 +85,11 @@ class Solution:
     def _complete_reference(self) -> None:
         ref = self._ref
         if getattr(self.problem, "minimal", None) is not None and any(s.name not in ref for s in self.problem.minimal[0]):
-            ref.update(_minimal_reference(self, ref))
+            # only those the reference lacks: a crane coordinate that is also a
+            # minimal one (the rotary crane's phi, s, l) keeps the flat
+            # solution's own value, not its round trip through phi(mu) = q
+            for k, v in _minimal_reference(self, ref).items():
+                ref.setdefault(k, v)
 
     def errors(self, names=None) -> dict[str, float]:
         """Max-norm errors against :meth:`reference` for the quantities both have."""
@@ -259,7 +262,7 @@ class Solution:
         )
         if self.stats is not None and getattr(self.stats, "steps", 0):
             head += f", {self.stats.steps} steps, {self.stats.newton_iterations} Newton iterations"
-        coords = [s.name for s in (c.mu if isinstance(c, ServoProblem) else c.p + c.x)]
+        coords = [s.name for s in (c.mu if c.kind == "servo" else c.p + c.x)]
         names = [n for n in [s.name for s in c.u] + coords if n in self]
         try:
             ref = None if exact else self.reference()

@@ -17,12 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import check_feasibility
 from .errors import ConvergenceError, InconsistentInitialValuesError, ModelError, ParameterError, ServoDAEError, Status
 from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
-from .problems import ServoProblem
-from .reductions import REDUCTIONS
 from .reference import InternalDynamicsReference, exact_reference
 from .solution import Solution
 
@@ -53,6 +50,8 @@ class MethodSpec:
 
 
 def _describe(integrator: Integrator, form: str) -> str:
+    from .reductions import REDUCTIONS
+
     red = REDUCTIONS[form]
     if integrator.kind == "algebraic":
         return f"exact inverse from the {red.description} (REF)"
@@ -62,6 +61,8 @@ def _describe(integrator: Integrator, form: str) -> str:
 
 
 def _method_specs() -> dict[str, MethodSpec]:
+    from .reductions import REDUCTIONS
+
     specs = {}
     for form, red in REDUCTIONS.items():
         for key, name in red.methods.items():
@@ -117,7 +118,11 @@ def _check_reference_once(problem) -> None:
     """Cheap checks on the reference alone (cable tension, smoothness,
     masses), once per problem, reference, parameters and guess: they give the
     right message before Newton could wander to the mirror branch."""
-    if isinstance(problem, ServoProblem):
+    if getattr(problem, "planned", False):
+        return  # a plan exists only for a problem whose checks passed (servodae.plan)
+    from .analysis import check_feasibility
+
+    if problem.kind == "servo":
         if problem.reference is None:
             raise ModelError(f"problem {problem.name!r} has no reference trajectory; set one with with_reference()")
         order = formulation(problem, "flat").gamma_order
@@ -171,12 +176,15 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
             if initial:
                 _check_initial(f, Y[0], initial)
             return Solution(t, values, problem, f, integ, None, reference=values)
-        state = ref.state(t[0])  # the consistent start; the whole reference only when asked for
+        # the consistent start (a plan keeps it); the whole reference only when asked for
+        state = None if getattr(problem, "planned", False) else ref.state(t[0])
     except IntegrationFailure:
-        if not isinstance(problem, ServoProblem):
+        if problem.kind != "servo" and not getattr(problem, "planned", False):
+            from .analysis import check_feasibility
+
             check_feasibility(problem)  # the clearer message, if it applies
         raise
-    y0 = f.y_from_state(state)
+    y0 = f.y_from_state(state) if state is not None else problem.start(f.form, float(t[0]))
     if initial:
         _check_initial(f, y0, initial)
     gam = f.jets(t)
@@ -412,7 +420,7 @@ def default_method(problem) -> str:
     """Backward Euler on the index-3 form the problem has: ``be-redundant``
     (25) for a crane in redundant coordinates, ``be-minimal`` (21) for a
     servo problem in minimal coordinates."""
-    return "be-minimal" if isinstance(problem, ServoProblem) else "be-redundant"
+    return "be-minimal" if problem.kind == "servo" else "be-redundant"
 
 
 def solve(problem, method: str | None = None, dt: float = 0.1, t_end: float | None = None, initial=None, strict: bool = False) -> Solution:
@@ -461,17 +469,26 @@ def solve(problem, method: str | None = None, dt: float = 0.1, t_end: float | No
     except ConvergenceError as failure:
         # a Newton failure is often an infeasible path in disguise (rope
         # length through zero, Assumption 1 failing): say so if it is one
-        if not isinstance(problem, ServoProblem):
+        if problem.kind != "servo" and not getattr(problem, "planned", False):
+            from .analysis import check_feasibility
+
             check_feasibility(problem)
         raise failure
+    _check_roundoff(sol, method, strict, stacklevel=3)
+    return sol
+
+
+def _check_roundoff(sol: Solution, method: str, strict: bool, stacklevel: int = 2) -> None:
+    """Warn (``strict``: refuse) when the step of ``sol`` is below the
+    round-off floor of ``method`` (:func:`roundoff_floor`)."""
+    t = sol.t
     if t.size - 1 >= FLOOR_MIN_STEPS and _roundoff_possible(sol):
         floor = roundoff_floor(sol)
         if floor is not None and floor.below:
-            msg = floor.message(problem, method, float(t[-1] - t[0]))
+            msg = floor.message(sol.problem, method, float(t[-1] - t[0]))
             if strict:
                 raise ParameterError(msg)
-            warnings.warn(msg, RoundoffWarning, stacklevel=2)
-    return sol
+            warnings.warn(msg, RoundoffWarning, stacklevel=stacklevel)
 
 
 def flat_solution(problem, t) -> Solution:

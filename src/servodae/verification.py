@@ -105,14 +105,16 @@ import hashlib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import sympy as sp
 
 from .errors import ConvergenceError, ModelError, ParameterError
-from .problems import CraneProblem, ServoProblem
-from .symbolic import derivative, diff_t
+
+# SymPy and the problems are imported by the forward models that need them,
+# not for control_errors, which a planned solve runs (servodae.plan).
+if TYPE_CHECKING:
+    from .problems import CraneProblem
 
 __all__ = [
     "Verification",
@@ -193,6 +195,8 @@ class _ForwardModel:
 
     @property
     def state_names(self) -> list[str]:
+        from .symbolic import derivative
+
         return [s.name for s in self.coords] + [derivative(s).name for s in self.coords]
 
     def _run(self, X: np.ndarray, par: np.ndarray) -> np.ndarray:
@@ -348,6 +352,10 @@ _FORWARD: dict[str, _ForwardModel] = {}
 
 
 def _structure_key(problem, coordinates: str) -> str:
+    import sympy as sp
+    
+    from .problems import ServoProblem
+
     if isinstance(problem, ServoProblem):
         parts = ["servo", problem.name, problem.M, problem.f, problem.B, problem.s, problem.mu, problem.u]
     elif coordinates == "minimal":
@@ -361,6 +369,8 @@ def _structure_key(problem, coordinates: str) -> str:
 
 def _coordinates(problem, coordinates: str | None) -> str:
     """The coordinates to simulate ``problem`` in (see the module docstring)."""
+    from .problems import CraneProblem, ServoProblem
+
     if coordinates is not None and coordinates not in COORDINATES:
         raise ParameterError(f"unknown coordinates {coordinates!r}; choose one of {', '.join(COORDINATES)} (or None)")
     if isinstance(problem, ServoProblem):
@@ -402,6 +412,11 @@ def forward_model(problem, coordinates: str | None = None) -> _ForwardModel:
         If ``coordinates="minimal"`` for a crane without a coordinate map, or
         ``"redundant"`` for a :class:`ServoProblem`.
     """
+    import sympy as sp
+    
+    from .problems import CraneProblem, ServoProblem
+    from .symbolic import diff_t
+
     from .codegen.kernels import compile_dae
     from .reductions import index5_form, minimal_index5_form
 
@@ -465,6 +480,8 @@ def _pieces(problem, t0: float, t1: float) -> np.ndarray:
 
 def _flat_crane(problem) -> CraneProblem | None:
     """The crane whose flat reference (13) gives the exact controls of ``problem``."""
+    from .problems import CraneProblem
+
     if isinstance(problem, CraneProblem):
         return problem
     crane = getattr(problem, "crane", None)
@@ -835,6 +852,8 @@ def _initial_state(solution, problem, model: _ForwardModel, t0: float) -> np.nda
     """Consistent ``(c, c_dot)`` at ``t0``: of the flat reference (13) of a
     crane (also of the crane a servo problem was derived from), else the
     solution's own first values."""
+    from .symbolic import derivative
+
     crane = _flat_crane(problem)
     if crane is not None:
         from .reference import exact_reference
@@ -980,7 +999,7 @@ def verify(
         integrator=integrator,
         rtol=rtol,
         atol=atol,
-        is_crane=isinstance(problem, CraneProblem),
+        is_crane=problem.kind == "crane",
     )
 
 

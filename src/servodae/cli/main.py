@@ -123,6 +123,13 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # type: ignore[override]
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
+    def format_help(self) -> str:
+        # an epilog given as a function is made when the help is shown: the
+        # method table needs the reductions (SymPy), a planned solve does not
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
+
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
     def __init__(self, prog):
@@ -419,9 +426,12 @@ def _check_frames(crane, fps: int, frames: int) -> None:
 
 
 def _fmt_err(crane, name: str, v: float, table=None) -> str:
-    from ..report.presentation import unit
+    if getattr(crane, "planned", False):  # the units the full path found (servodae.plan)
+        u = crane.units.get(name, "")
+    else:
+        from ..report.presentation import unit
 
-    u = unit(crane, name, table)
+        u = unit(crane, name, table)
     return f"{name} {v:.3g}{' ' + u if u else ''}"
 
 
@@ -439,41 +449,91 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _plan_key(args) -> str | None:
+    """The recipe of a solve that a plan may serve (:mod:`servodae.plan`): a
+    model by name (a catalogue model, if a plan exists), neither --plot nor
+    --verify (they need the symbolic model)."""
+    if args.plot or args.verify or args.model.endswith(".py") or os.sep in args.model or "/" in args.model:
+        return None
+    from ..plan import plans_enabled, recipe_key
+
+    if not plans_enabled():
+        return None
+    return recipe_key(args.model, getattr(args, "start", None), getattr(args, "end", None), getattr(args, "duration", None), args.method)
+
+
+def _solve_planned(plan, args):
+    """``(crane, sol)`` of the recipe's plan, the warnings of the solve
+    re-emitted; ``None`` if the planned solve fails in any way (the full
+    path then runs, and says what is wrong)."""
+    from ..plan import planned_solve
+
+    crane = plan.problem
+    _check_budget(crane, args.dt, args.t_end)  # the same refusal as on the full path
+    with warnings.catch_warnings(record=True) as caught:
+        try:
+            sol = planned_solve(plan, args.dt, args.t_end, args.strict)
+            lines = _error_lines(crane, sol, args) if plan.integrator != "block" else []
+        except Exception:  # noqa: BLE001 -- whatever it is, the full path says it properly
+            return None
+    for w in caught:
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return crane, sol, lines
+
+
 def cmd_solve(args) -> int:
     import servodae
     from ..io import atomic_path
-    from ..solving import METHOD_SPECS
 
-    if args.method is not None and args.method not in METHOD_SPECS:
-        raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
     _check_output(args.out, "--out")
     _check_output(args.plot, "--plot", (".png", ".svg", ".pdf"))
     _check_distinct(("--out", args.out), ("--plot", args.plot))
-    from ..verification import verify
-    crane = _model_from_args(args)
-    if args.method is None:
-        args.method = servodae.default_method(crane)
-    _check_budget(crane, args.dt, args.t_end)
-    _check_feasibility(crane)
-    sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end, strict=args.strict)
+    key = _plan_key(args)
+    plan = None
+    if key is not None:
+        from ..plan import load_plan
+
+        plan = load_plan(key)
+    done = _solve_planned(plan, args) if plan is not None else None
+    if done is not None:
+        crane, sol, error_lines = done
+        args.method = plan.method
+        integrator, description = plan.integrator, plan.description
+    else:
+        from ..solving import METHOD_SPECS
+
+        if args.method is not None and args.method not in METHOD_SPECS:
+            raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
+        crane = _model_from_args(args)
+        if args.method is None:
+            args.method = servodae.default_method(crane)
+        _check_budget(crane, args.dt, args.t_end)
+        _check_feasibility(crane)
+        sol = servodae.solve(crane, args.method, dt=args.dt, t_end=args.t_end, strict=args.strict)
+        spec = METHOD_SPECS[args.method]
+        integrator, description = spec.integrator, spec.description
+        error_lines = None
     to_stdout = args.out == "-"
     info = sys.stderr if to_stdout else sys.stdout
-    spec = METHOD_SPECS[args.method]
     lines = [
         f"model {crane.name}: {crane.description}" if crane.description else f"model {crane.name}",
-        f"method {args.method}: {spec.description}",
+        f"method {args.method}: {description}",
         f"grid: dt = {args.dt:g} s, {sol.t.size} points, t = {sol.t[0]:g} ... {sol.t[-1]:g} s",
     ]
     if sol.stats is not None and sol.stats.steps:
         st = sol.stats
         lines.append(f"Newton: {st.newton_iterations} iterations in {st.steps} steps ({st.newton_iterations / st.steps:.2f} per step)")
-    if spec.integrator != "block":
+    if error_lines is not None:
+        lines += error_lines
+    elif integrator != "block":
         try:
             lines += _error_lines(crane, sol, args)
         except servodae.ModelError as e:
             lines.append(f"no flat reference to compare with: {_one_line(e)}")
     deviation = None
     if args.verify:
+        from ..verification import verify
+
         check = verify(sol)
         deviation = float(check.max_deviation)
         _warn_deviation(crane, check, args)
@@ -486,7 +546,7 @@ def cmd_solve(args) -> int:
             from ..report.plotting import plot_comparison
 
             ref = None
-            if spec.integrator != "block":
+            if integrator != "block":
                 with contextlib.suppress(servodae.ModelError):
                     grid = _fine_grid(sol.t)
                     ref = servodae.Solution(grid, {}, crane).reference()  # one flat solve
@@ -497,7 +557,7 @@ def cmd_solve(args) -> int:
                 crane,
                 tmp_plot,
                 title=f"{crane.name}: {args.method}, dt = {args.dt:g} s",
-                num_label=f"NUM ({args.method}, dt = {args.dt:g} s)" if spec.integrator != "block" else "flat solution",
+                num_label=f"NUM ({args.method}, dt = {args.dt:g} s)" if integrator != "block" else "flat solution",
                 ref_label="REF (flat solution)",
             )
     if to_stdout:
@@ -512,7 +572,23 @@ def cmd_solve(args) -> int:
     if deviation is not None:
         print(f"forward simulation driven by the controls ({check.interpolation} interpolation):", file=info)
         print(f"max load deviation: {deviation:.3g} m", file=info)
+    if key is not None and done is None and args.model in _catalogue():
+        _record_plan(key, crane, METHOD_SPECS[args.method])
     return 0
+
+
+def _record_plan(key, crane, spec) -> None:
+    """Keep the plan of this recipe (:mod:`servodae.plan`); a plan that
+    cannot be made is not kept (the next run takes the full path again)."""
+    from ..plan import record_plan
+    from ..report.presentation import unit, units
+
+    try:
+        table = units(crane)
+        names = [s.name for s in crane.u + (crane.p if hasattr(crane, "p") else crane.mu)]
+        record_plan(key, crane, spec, _unknowns(crane), {n: unit(crane, n, table) for n in names})
+    except Exception:  # noqa: BLE001 -- the outputs are written; a plan is an optimization
+        pass
 
 
 #: Warn when the controls between the grid points are off by this factor more
@@ -528,10 +604,14 @@ def _error_lines(crane, sol, args) -> list[str]:
     warning when the grid points make the controls look better than they are."""
     import warnings
 
-    from ..report.presentation import units
     from ..verification import control_errors
 
-    table = units(crane)
+    if getattr(crane, "planned", False):
+        table = None
+    else:
+        from ..report.presentation import units
+
+        table = units(crane)
     coords = crane.p if hasattr(crane, "p") else crane.mu
     err = sol.errors([s.name for s in crane.u + coords])
     n = sol.t.size
@@ -765,7 +845,7 @@ def build_parser() -> argparse.ArgumentParser:
             "one column per variable named as in the model: coordinates, controls, multipliers, velocities) and a "
             "plot of controls and crane coordinates, NUM against REF."
         ),
-        epilog=_methods_epilog(),
+        epilog=_methods_epilog,
         formatter_class=_Formatter,
     )
     p.add_argument("model", metavar="MODEL", help=MODEL_HELP)

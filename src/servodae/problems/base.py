@@ -206,6 +206,11 @@ class ProblemBase:
     so both ways agree.  A new cache is one more name in one of the tuples.
     """
 
+    #: ``"crane"`` (redundant coordinates, :class:`CraneProblem`) or
+    #: ``"servo"`` (minimal coordinates, :class:`ServoProblem`): what the
+    #: numerical code asks of a problem, also of a planned one
+    #: (:class:`servodae.plan.PlannedProblem`), without importing the classes.
+    kind: str = ""
     #: Caches that depend on parameters, reference or initial guess; dropped by copies.
     _DERIVED_CACHES: tuple[str, ...] = (
         "_blocks_cache",  # crane_blocks: pivots of Remark 1 at the reference's t0

@@ -205,6 +205,8 @@ class CraneProblem(ProblemBase):
     coordinate map (15); Sect. 4.1, the minimal form (22a)-(23b).
     """
 
+    kind = "crane"
+
     def __init__(
         self,
         p,

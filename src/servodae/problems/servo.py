@@ -47,6 +47,8 @@ class ServoProblem(ProblemBase):
     Seed paper, Sect. 2, eqs. (1a)-(1b); from a crane, Sect. 4.1, eqs. (22a)-(23b).
     """
 
+    kind = "servo"
+
     def __init__(
         self,
         mu,

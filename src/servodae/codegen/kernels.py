@@ -147,7 +147,10 @@ def _function(
     """The Numba function ``name``; with ``c`` (a list), its C twin is
     appended to it (the same common subexpressions, printed by
     :class:`_CPrinter`)."""
-    printer = _Printer({"fully_qualified_modules": True})
+    # order="none": the terms of a sum in SymPy's canonical order (deterministic)
+    # instead of sorted for reading: sorting took 40 % of the printing of the
+    # double pendulum's exact form (kernel_sources 25 s -> 16.6 s, bench/README.md)
+    printer = _Printer({"fully_qualified_modules": True, "order": "none"})
     exprs = [e for _, e in targets]
     reps, red = sp.cse(exprs, symbols=sp.numbered_symbols("_c")) if exprs else ([], [])
     deco = "@njit(cache=True, error_model='numpy', inline='always')" if inline else "@njit(cache=True, error_model='numpy')"
@@ -208,7 +211,7 @@ def _c_signature(name: str, args: Sequence[str], static: bool = False) -> str:
 
 
 def _c_function(name, args, unpack, targets, reps, red, ret, inline) -> str:
-    printer = _CPrinter()
+    printer = _CPrinter({"order": "none"})
     lines = [_c_signature(name, args, static=inline) + " {"]
     lines += [f"    const double {u};" for u in unpack]
     for s, e in reps:

@@ -267,3 +267,45 @@ def test_a_comparison_figure_drawn_by_the_worker_equals_the_one_drawn_here(tmp_p
     P.plot_comparison(sol, fine, crane, tmp_path / "here.png", title="t")
     a, b = (np.asarray(Image.open(tmp_path / f"{k}.png").convert("RGB")) for k in ("there", "here"))
     assert a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_the_worker_gets_one_case_at_a_time_and_the_rest_are_run_here(tmp_path, monkeypatch):
+    """The report's worker is handed the longest case; a case not handed over
+    yet is run by the main process when it gets there, without waiting for
+    the worker; the worker gets the next case only when its last is done."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from servodae.report import beyond, html
+
+    ran = []
+    release = threading.Event()
+    result = {"intro": "", "figures": [], "table": [{"dts": [0.1], "method": "m", "errors": [1.0], "order": 1.0}], "check": 0.0}
+
+    def run_named(name, root):  # the worker
+        if name == longest.name:
+            assert release.wait(30)
+        ran.append(("worker", name))
+        return result
+
+    def run_case(case, root):  # the main process
+        ran.append(("here", case.name))
+        return result
+
+    monkeypatch.setattr(beyond, "run_named", run_named)
+    monkeypatch.setattr(beyond, "run_case", run_case)
+    longest = max(beyond.CASES, key=lambda c: c.seconds)
+    shortest = min(beyond.CASES, key=lambda c: c.seconds)
+    builder = html._Builder(tmp_path, False, None)
+    with ThreadPoolExecutor(1) as pool:
+        builder.start_beyond(pool)
+        assert set(builder._beyond_futures) == {longest.name}  # one case handed over, the rest pending
+        builder.beyond(shortest, html.Section("s"), beyond)  # not handed over: run here at once
+        assert ran == [("here", shortest.name)]
+        release.set()
+        builder.beyond(longest, html.Section("l"), beyond)  # the worker's: waited for
+        for case in beyond.CASES:
+            if case.name not in (shortest.name, longest.name):
+                builder.beyond(case, html.Section("x"), beyond)
+    assert ran[:2] == [("here", shortest.name), ("worker", longest.name)]
+    assert sorted(name for _, name in ran) == sorted(c.name for c in beyond.CASES)  # each case once

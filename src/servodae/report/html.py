@@ -39,6 +39,7 @@ import os
 import platform
 import re
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -266,6 +267,8 @@ class _Builder:
         self.num: dict[tuple, Any] = {}
         self.conv: dict[str, dict] = {}
         self._beyond_futures: dict[str, Any] = {}
+        self._beyond_pending: list[str] = []  # cases not yet handed to the worker (longest first)
+        self._beyond_lock = threading.Lock()
         self._pool = None  # the worker process, when there is one
         self._figures: list = []  # comparison figures handed to it
         for sub in ("fig", "anim", "csv"):
@@ -308,19 +311,24 @@ class _Builder:
             for m in conv_methods:
                 out.append((f"convergence, {st.name}: {m}", lambda st=st, m=m: self.convergence(st, m)))
             out.append((f"convergence, {st.name}: figure and table", lambda st=st: self.convergence_figure(st, conv)))
+        beyond_tasks, proj = [], None
         if not self.quick:
             from . import beyond
 
             for case in beyond.CASES:
                 sec = Section(f"Beyond the paper: {case.title}")
                 self.sections.append(sec)
-                out.append((f"beyond the paper: {case.name}", lambda case=case, sec=sec: self.beyond(case, sec, beyond)))
+                beyond_tasks.append((f"beyond the paper: {case.name}", lambda case=case, sec=sec: self.beyond(case, sec, beyond)))
         if compare is not None:
             proj = Section("Projection method against minimal extension")
             self.sections.append(proj)
             for st in entries:
                 out.append((f"projection comparison, {st.name}", lambda st=st: self.projection(st, proj, compare)))
-        return out
+        # what needs no worker first, then the figures the worker has not
+        # started (drawn here while it runs its case), then the cases: the
+        # main process waits for the worker only at the end
+        out.append(("comparison figures", lambda: self.figures_done(wait=False)))
+        return out + beyond_tasks
 
     # -- tasks -------------------------------------------------------------------------
     def reference(self, st: _Entry, sec: Section) -> None:
@@ -472,28 +480,61 @@ class _Builder:
             )
         )
 
-    def figures_done(self) -> None:
-        """Wait for the comparison figures handed to the worker; draw here
-        those it has not started."""
+    def figures_done(self, wait: bool = True) -> None:
+        """Draw here the comparison figures handed to the worker that it has
+        not started; with ``wait``, then wait for the others (without, they
+        stay for a later call)."""
         from . import plotting as P
 
-        for future, crane, args, kw in self._figures:
-            _here_or_there(future, lambda: P.plot_comparison(args[0], args[1], crane, args[2], **kw))
-        self._figures.clear()
+        left = []
+        for item in self._figures:
+            future, crane, args, kw = item
+            if future is None or future.cancel():
+                P.plot_comparison(args[0], args[1], crane, args[2], **kw)
+            else:
+                left.append(item)
+        for future, *_ in left if wait else ():
+            future.result()
+        self._figures = [] if wait else left
 
     def start_beyond(self, pool) -> None:
         """Hand the "beyond the paper" cases to ``pool`` (a worker process),
-        longest first (``Case.seconds``): they share nothing with the rest of
-        the report, and run beside it on the second core; :meth:`beyond`
-        takes back a case the worker has not started yet."""
+        longest first (``Case.seconds``), one at a time: they share nothing
+        with the rest of the report and run beside it on the second core.
+        The next case is handed over when the last one is done, not queued:
+        a process pool moves a queued item into its call queue while another
+        runs, and such an item can no longer be taken back (measured: the
+        main process waited 13.9 s for a short chain queued behind the double
+        pendulum).  :meth:`beyond` runs here a case not handed over yet."""
         from . import beyond
 
-        for case in sorted(beyond.CASES, key=lambda c: -c.seconds):
-            self._beyond_futures[case.name] = pool.submit(beyond.run_named, case.name, str(self.root))
+        self._beyond_pending = [c.name for c in sorted(beyond.CASES, key=lambda c: -c.seconds)]
+        self._hand_over(pool)
+
+    def _hand_over(self, pool, _done=None) -> None:
+        """Hand the next pending case to the worker (a future's callback)."""
+        from . import beyond
+
+        with self._beyond_lock:
+            if not self._beyond_pending:
+                return
+            name = self._beyond_pending.pop(0)
+            try:
+                future = pool.submit(beyond.run_named, name, str(self.root))
+            except RuntimeError:  # the pool is shut down (the report failed): run it here if asked
+                self._beyond_pending.insert(0, name)
+                return
+            self._beyond_futures[name] = future
+        future.add_done_callback(functools.partial(self._hand_over, pool))
 
     def beyond(self, case, sec: Section, beyond) -> None:
         """A problem of the seed's Sects. 2-4 outside its two cranes (:mod:`.beyond`)."""
-        res = _here_or_there(self._beyond_futures.get(case.name), lambda: beyond.run_case(case, self.root))
+        with self._beyond_lock:
+            here = case.name in self._beyond_pending
+            if here:
+                self._beyond_pending.remove(case.name)
+        future = None if here else self._beyond_futures.get(case.name)
+        res = _here_or_there(future, lambda: beyond.run_case(case, self.root))
         sec.intro = res["intro"]
         for path, cap, csvs in res["figures"]:
             sec.figures.append(Figure(path, cap, csvs))

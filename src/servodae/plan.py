@@ -47,8 +47,9 @@ from pathlib import Path
 import numpy as np
 
 from .cachedir import CacheWarning, cache_dir, read_pickle, write_pickle
+from .reference import FlatReference
 
-__all__ = ["PlannedProblem", "SolvePlan", "recipe_key", "load_plan", "record_plan", "planned_solve", "plans_enabled"]
+__all__ = ["PlannedProblem", "PlannedReference", "SolvePlan", "recipe_key", "load_plan", "record_plan", "planned_solve", "plans_enabled"]
 
 FORMAT = "servodae solve plan 1"
 _SOURCE_HASH: str | None = None
@@ -151,22 +152,7 @@ class PlannedProblem:
 
     def exact_reference(self):
         """The flat reference (13) on the plan's flat formulation."""
-        from .reference import FlatReference
-
-        def build():
-            ref = FlatReference.__new__(FlatReference)
-            ref.crane = self
-            ref.form = self.formulation("flat")
-            return ref
-
-        return self.cache("_exact_reference", build)
-
-    def start(self, form: str, t0: float) -> np.ndarray:
-        """The consistent step unknowns of ``form`` at ``t0``."""
-        t_rec, y0 = self.starts[form]
-        if t0 != t_rec:
-            raise KeyError(f"the plan's start of {form!r} is at t = {t_rec}, not {t0}")
-        return np.array(y0, dtype=float)
+        return self.cache("_exact_reference", lambda: PlannedReference(self))
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -175,6 +161,26 @@ class PlannedProblem:
 
     def __setstate__(self, state):
         self.__dict__.update(state)
+
+
+class PlannedReference(FlatReference):
+    """:class:`~servodae.FlatReference` of a :class:`PlannedProblem`: the
+    block solve on its flat formulation, from the Newton guess and the
+    consistent starts the plan keeps (deriving them needs the symbolic
+    model)."""
+
+    def __init__(self, problem: PlannedProblem):  # FlatReference.__init__ checks a symbolic problem
+        self.crane = problem
+        self.form = problem.formulation("flat")
+
+    def _guess(self) -> np.ndarray:
+        return self.crane.flat_guess.copy()
+
+    def start(self, form, t0: float) -> np.ndarray:
+        t_rec, y0 = self.crane.starts[form.form]
+        if t0 != t_rec:
+            raise KeyError(f"the plan's start of {form.form!r} is at t = {t_rec}, not {t0}")
+        return np.array(y0, dtype=float)
 
 
 class SolvePlan:
@@ -218,7 +224,7 @@ def record_plan(key: str, crane, spec, unknowns: int, units: dict) -> None:
     if not plans_enabled():
         return
     from .formulations import formulation
-    from .reference import FlatReference, exact_reference
+    from .reference import exact_reference
 
     ref = exact_reference(crane)
     if type(ref) is not FlatReference or getattr(crane, "planned", False):
@@ -229,7 +235,7 @@ def record_plan(key: str, crane, spec, unknowns: int, units: dict) -> None:
     if spec.form != "flat":
         f = formulation(crane, spec.form)
         t0 = float(crane.reference.t0)
-        starts[spec.form] = (t0, f.y_from_state(ref.state(t0)))
+        starts[spec.form] = (t0, ref.start(f, t0))
     problem = PlannedProblem(crane, records, starts, ref._guess(), units)
     plan = SolvePlan(problem, spec.name, spec.integrator, spec.form, spec.description, unknowns)
     try:

@@ -37,8 +37,6 @@ class _Reference:
     form: object
 
     def _guess(self) -> np.ndarray:
-        if getattr(self.crane, "planned", False):  # kept by the plan
-            return self.crane.flat_guess.copy()
         from .problems import ServoProblem
         from .symbolic import derivative
 
@@ -58,6 +56,10 @@ class _Reference:
         out = self.form.named(Y, gam)
         out["t"] = t
         return out
+
+    def start(self, form, t0: float) -> np.ndarray:
+        """The consistent step unknowns of formulation ``form`` at ``t0``."""
+        return form.y_from_state(self.state(t0))
 
     def state(self, t0: float | None = None) -> dict:
         """Consistent values ``symbol -> value`` at ``t0`` (default: the start):

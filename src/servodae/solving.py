@@ -160,6 +160,17 @@ def integrate(problem, integrator: str | Integrator, form: str | Formulation, dt
     return _integrate_on(problem, integrator, form, time_grid(problem.reference, dt, t_end), initial)
 
 
+def _explain_failure(problem) -> None:
+    """After a failed solve of a crane: raise the clearer error of
+    :func:`~servodae.check_feasibility` if the path is infeasible (a rope
+    length through zero, Assumption 1 failing); not for a servo problem, nor
+    for a plan's problem, whose checks passed (:mod:`servodae.plan`)."""
+    if problem.kind != "servo" and not getattr(problem, "planned", False):
+        from .analysis import check_feasibility
+
+        check_feasibility(problem)
+
+
 def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Solution:
     integ = get_integrator(integrator) if isinstance(integrator, str) else integrator
     f = formulation(problem, form) if isinstance(form, str) else form
@@ -176,15 +187,10 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
             if initial:
                 _check_initial(f, Y[0], initial)
             return Solution(t, values, problem, f, integ, None, reference=values)
-        # the consistent start (a plan keeps it); the whole reference only when asked for
-        state = None if getattr(problem, "planned", False) else ref.state(t[0])
+        y0 = ref.start(f, t[0])  # the consistent start; the whole reference only when asked for
     except IntegrationFailure:
-        if problem.kind != "servo" and not getattr(problem, "planned", False):
-            from .analysis import check_feasibility
-
-            check_feasibility(problem)  # the clearer message, if it applies
+        _explain_failure(problem)
         raise
-    y0 = f.y_from_state(state) if state is not None else problem.start(f.form, float(t[0]))
     if initial:
         _check_initial(f, y0, initial)
     gam = f.jets(t)
@@ -469,10 +475,7 @@ def solve(problem, method: str | None = None, dt: float = 0.1, t_end: float | No
     except ConvergenceError as failure:
         # a Newton failure is often an infeasible path in disguise (rope
         # length through zero, Assumption 1 failing): say so if it is one
-        if problem.kind != "servo" and not getattr(problem, "planned", False):
-            from .analysis import check_feasibility
-
-            check_feasibility(problem)
+        _explain_failure(problem)
         raise failure
     _check_roundoff(sol, method, strict, stacklevel=3)
     return sol

@@ -425,13 +425,20 @@ def _check_frames(crane, fps: int, frames: int) -> None:
     )
 
 
-def _fmt_err(crane, name: str, v: float, table=None) -> str:
-    if getattr(crane, "planned", False):  # the units the full path found (servodae.plan)
-        u = crane.units.get(name, "")
-    else:
-        from ..report.presentation import unit
+def _unit_of(crane):
+    """``name -> unit`` of the problem's quantities: the model's presentation
+    (else units inferred from its equations), or what a plan kept of it
+    (:mod:`servodae.plan`: no SymPy)."""
+    if getattr(crane, "planned", False):
+        return lambda name: crane.units.get(name, "")
+    from ..report.presentation import unit, units
 
-        u = unit(crane, name, table)
+    table = units(crane)
+    return lambda name: unit(crane, name, table)
+
+
+def _fmt_err(unit_of, name: str, v: float) -> str:
+    u = unit_of(name)
     return f"{name} {v:.3g}{' ' + u if u else ''}"
 
 
@@ -581,12 +588,11 @@ def _record_plan(key, crane, spec) -> None:
     """Keep the plan of this recipe (:mod:`servodae.plan`); a plan that
     cannot be made is not kept (the next run takes the full path again)."""
     from ..plan import record_plan
-    from ..report.presentation import unit, units
 
     try:
-        table = units(crane)
-        names = [s.name for s in crane.u + (crane.p if hasattr(crane, "p") else crane.mu)]
-        record_plan(key, crane, spec, _unknowns(crane), {n: unit(crane, n, table) for n in names})
+        unit_of = _unit_of(crane)
+        names = [s.name for s in crane.u + (crane.p if hasattr(crane, "p") else crane.mu)]  # those _error_lines prints
+        record_plan(key, crane, spec, _unknowns(crane), {n: unit_of(n) for n in names})
     except Exception:  # noqa: BLE001 -- the outputs are written; a plan is an optimization
         pass
 
@@ -606,30 +612,25 @@ def _error_lines(crane, sol, args) -> list[str]:
 
     from ..verification import control_errors
 
-    if getattr(crane, "planned", False):
-        table = None
-    else:
-        from ..report.presentation import units
-
-        table = units(crane)
+    unit_of = _unit_of(crane)
     coords = crane.p if hasattr(crane, "p") else crane.mu
     err = sol.errors([s.name for s in crane.u + coords])
     n = sol.t.size
     lines = [
         "max |NUM - REF| against the flat reference: "
-        + ", ".join(_fmt_err(crane, k, v, table) for k, v in err.items())
+        + ", ".join(_fmt_err(unit_of, k, v) for k, v in err.items())
         + f" (at the {n} grid points)"
     ]
     ce = control_errors(sol)
     how = "as the method implies" if ce.interpolation == ce.implied else f"too few points for the {ce.implied} the method implies"
     lines.append(
         f"max |NUM - REF| of the controls between the grid points ({ce.interpolation} interpolation, {how}; "
-        f"at {ce.times} times): " + ", ".join(_fmt_err(crane, k, v, table) for k, v in ce.between.items())
+        f"at {ce.times} times): " + ", ".join(_fmt_err(unit_of, k, v) for k, v in ce.between.items())
     )
     name, ratio = ce.worst_ratio()
     if ratio > BETWEEN_WARN:
         warnings.warn(
-            f"between the grid points {_fmt_err(crane, name, ce.between[name], table).replace(name + ' ', name + ' is off by ', 1)}, "
+            f"between the grid points {_fmt_err(unit_of, name, ce.between[name]).replace(name + ' ', name + ' is off by ', 1)}, "
             f"{ratio:.3g} times its error at the {n} grid points: dt = {args.dt:g} s does not resolve the controls; use a smaller --dt",
             stacklevel=2,
         )

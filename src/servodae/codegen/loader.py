@@ -29,6 +29,7 @@ from ..cachedir import damage as _damage, sealed as _sealed
 from ..io import write_text
 from .cbuild import c_compiler, load_library
 from .lazyjit import Deferred
+from .runtime import ptr as _ptr
 
 __all__ = ["Kernels", "load_kernels", "generic_loops", "loop"]
 
@@ -285,6 +286,100 @@ def _sized(a, size: int, what: str, exact: bool = False):
 _F8, _I8 = np.dtype(np.float64), np.dtype(np.int64)
 
 
+class _NumbaLoops:
+    """The Numba loops of :mod:`.loops` with a module's kernels as
+    first-class functions, bound on first use (the compiled entry point and
+    the kernels' addresses: through the dispatcher, typing the first-class
+    arguments alone took 20 us a call).  Arguments already checked."""
+
+    name = "Numba"
+    _KINDS = {"_resjac_p": "RESJAC", "_newton_p": "NEWTON", "_blk_p": "BLOCK"}
+
+    def __init__(self, mod, hpow):
+        self.mod, self.hpow = mod, hpow
+        self.nd, self.ncond = int(mod.ND), int(mod.NCOND)
+        self._bound: dict = {}
+
+    def _bind(self, name, *kernels):
+        if name not in self._bound:
+            sigs = generic_loops().SIGNATURES
+            generic = name if name in sigs else "call_pointwise" if name.startswith("call_") else "pointwise_run"
+            entry = loop(generic).overloads[sigs[generic].args].entry_point
+            self._bound[name] = entry, [_first_class(self.mod, k, getattr(generic_loops(), self._KINDS.get(k, "POINTWISE"))) for k in kernels]
+        return self._bound[name]
+
+    def bdf(self, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
+        run, (nw, adm) = self._bind("bdf_run", "_newton_p", "_adm_p")
+        run(nw, adm, self.hpow, self.nd, self.ncond, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats)
+
+    def radau(self, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
+        run, (rj, adm) = self._bind("radau_run", "_resjac_p", "_adm_p")
+        run(rj, adm, self.hpow, self.nd, self.ncond, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats)
+
+    def block(self, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
+        run, (blk, adm) = self._bind("block_run", "_blk_p", "_adm_p")
+        m = self.mod
+        run(blk, adm, self.ncond, int(m.NBLK), int(m.BLK_SIZE), m.BLK_ROWS, m.BLK_COLS, m.BLK_LINEAR, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats)
+
+    def pointwise_run(self, kernel, Y, gam, par, O):
+        run, (k,) = self._bind(kernel[:-2] + "_run", kernel)
+        run(k, Y, gam, par, O)
+
+    def resjac(self, y, yp, gam, par, r, Jy, Jyp):
+        call, (rj,) = self._bind("call_resjac", "_resjac_p")
+        return call(rj, y, yp, gam, par, r, Jy, Jyp)
+
+    def point(self, kernel, y, gam, par, out):
+        call, (k,) = self._bind("call" + kernel[:-2], kernel)
+        return call(k, y, gam, par, out)
+
+
+class _CLoops:
+    """The C loops of ``runtime.c`` (:mod:`.runtime`) with a module's C
+    kernels by address: no Numba in the process.  Arguments already checked."""
+
+    name = "C"
+
+    def __init__(self, mod, hpow, lib):
+        from . import runtime
+
+        self.mod, self.hpow, self.lib, self.check = mod, hpow, lib, runtime.check
+        self.n, self.nd, self.ncond = int(mod.N), int(mod.ND), int(mod.NCOND)
+        clib = mod._CLIB
+        self.fn = {k: getattr(clib, k) for k in ("_newton_p", "_resjac_p", "_adm_p", "_adm_values_p", "_outputs_p", "_blk_p")}
+        for f in self.fn.values():
+            f.restype = ctypes.c_int64
+        self.addr = {k: ctypes.cast(f, ctypes.c_void_p).value for k, f in self.fn.items()}
+        self.tables = tuple(np.ascontiguousarray(getattr(mod, k), dtype=t) for k, t in (("BLK_ROWS", np.int64), ("BLK_COLS", np.int64), ("BLK_LINEAR", np.uint8)))
+
+    def bdf(self, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
+        a, P = self.addr, _ptr
+        rc = self.lib.bdf_run(a["_newton_p"], a["_adm_p"], P(self.hpow), self.nd, self.ncond, P(alpha), alpha.size, h, P(hist), hist.shape[0], self.n,
+                              P(gam), gam.shape[1], P(par), tol, maxit, P(Y), Y.shape[0], P(info), P(finfo), P(stats))
+        self.check(rc, "bdf_run")
+
+    def radau(self, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
+        a, P = self.addr, _ptr
+        rc = self.lib.radau_run(a["_resjac_p"], a["_adm_p"], P(self.hpow), self.nd, self.ncond, h, P(y0), self.n, P(gam), gam.shape[1], P(par), P(W), P(cc),
+                                tol, maxit, P(Y), Y.shape[0], P(info), P(finfo), P(stats))
+        self.check(rc, "radau_run")
+
+    def block(self, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
+        a, P, (rows, cols, lin) = self.addr, _ptr, self.tables
+        rc = self.lib.block_run(a["_blk_p"], a["_adm_p"], self.ncond, int(self.mod.NBLK), int(self.mod.BLK_SIZE), P(rows), P(cols), P(lin), P(ts), P(gam), gam.shape[1],
+                                P(par), P(y0), self.n, tol, maxit, P(Y), Y.shape[0], P(info), P(finfo), P(stats))
+        self.check(rc, "block_run")
+
+    def pointwise_run(self, kernel, Y, gam, par, O):
+        self.lib.pointwise_run(self.addr[kernel], _ptr(Y), Y.shape[1], Y.shape[0], _ptr(gam), gam.shape[1], _ptr(par), _ptr(O), O.shape[1])
+
+    def resjac(self, y, yp, gam, par, r, Jy, Jyp):
+        return int(self.fn["_resjac_p"](*[ctypes.c_void_p(_ptr(a)) for a in (y, yp, gam, par, r, Jy, Jyp)]))
+
+    def point(self, kernel, y, gam, par, out):
+        return int(self.fn[kernel](*[ctypes.c_void_p(_ptr(a)) for a in (y, gam, par, out)]))
+
+
 def _attach_loops(mod) -> None:
     """Give a generated module the loops with its kernels bound:
     ``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run``,
@@ -295,22 +390,20 @@ def _attach_loops(mod) -> None:
     par, v)``, ``_adm(y, gam, par, v)``.  Every array is checked against the
     module's sizes first: the kernels take raw pointers.
 
-    On first use each binds the compiled entry point of its loop and the
-    kernels' addresses, so a call costs a few microseconds: through the
-    dispatcher, typing the first-class arguments alone took 20 us a call."""
+    The loops are the C loops (:class:`_CLoops`) for the C kernels when the
+    library builds, else the Numba loops (:class:`_NumbaLoops`); a call
+    costs a few microseconds either way.  ``mod._LOOPS`` says which."""
     hpow = _f1(mod.HPOW)
     n, nd, ncond, nin, npar, nout = (int(getattr(mod, k)) for k in ("N", "ND", "NCOND", "NIN", "NPAR", "NOUT"))
-    bound: dict = {}
-    kinds = {"_resjac_p": "RESJAC", "_newton_p": "NEWTON", "_blk_p": "BLOCK"}
+    impl = None
+    if getattr(mod, "_CLIB", None) is not None:
+        from . import runtime
 
-    def bind(name, *kernels):
-        if name not in bound:
-            generic = name if name in generic_loops().SIGNATURES else "call_pointwise" if name.startswith("call_") else "pointwise_run"
-            disp = loop(generic)
-            sig = generic_loops().SIGNATURES[generic]
-            entry = disp.overloads[sig.args].entry_point
-            bound[name] = entry, [_first_class(mod, k, getattr(generic_loops(), kinds.get(k, "POINTWISE"))) for k in kernels]
-        return bound[name]
+        lib = runtime.runtime()
+        if lib is not None:
+            impl = _CLoops(mod, hpow, lib)
+    impl = impl or _NumbaLoops(mod, hpow)
+    mod._LOOPS = impl.name
 
     def rows(Y, width, what):
         if _out(Y, _F8, 2, what).shape[1] != width:
@@ -326,134 +419,53 @@ def _attach_loops(mod) -> None:
             raise ValueError(f"gam must have a row for each of the {npts} points")
         return gam, par
 
+    def point(y, gam, par):
+        return _sized(y, n, "y"), _sized(gam, nin, "gam"), _sized(par, npar, "par")
+
     def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
-        run, (rj, adm) = bind("bdf_run", "_newton_p", "_adm_p")
         st = status(Y, info, finfo, stats)
-        run(rj, adm, hpow, nd, ncond, _f1(alpha), float(h), _sized(hist, n, "hist", exact=True), *inputs(gam, par, Y.shape[0]), float(tol), int(maxit), *st)
+        impl.bdf(_f1(alpha), float(h), _sized(hist, n, "hist", exact=True), *inputs(gam, par, Y.shape[0]), float(tol), int(maxit), *st)
 
     def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
-        run, (rj, adm) = bind("radau_run", "_resjac_p", "_adm_p")
         st = status(Y, info, finfo, stats)
-        gam, par = inputs(gam, par, 3 * Y.shape[0])
-        run(rj, adm, hpow, nd, ncond, float(h), _sized(y0, n, "y0", exact=True), gam, par, _f1(W), _f1(cc), float(tol), int(maxit), *st)
+        impl.radau(float(h), _sized(y0, n, "y0", exact=True), *inputs(gam, par, 3 * Y.shape[0]), _f1(W), _f1(cc), float(tol), int(maxit), *st)
 
     def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
-        run, (blk, adm) = bind("block_run", "_blk_p", "_adm_p")
         st = status(Y, info, finfo, stats)
         ts = _f1(ts)
         if ts.shape != (Y.shape[0],):
             raise ValueError(f"ts has shape {ts.shape}; Y has {Y.shape[0]} rows")
-        gam, par = inputs(gam, par, Y.shape[0])
-        run(blk, adm, ncond, int(mod.NBLK), int(mod.BLK_SIZE), mod.BLK_ROWS, mod.BLK_COLS, mod.BLK_LINEAR, ts, gam, par, _sized(y0, n, "y0", exact=True), float(tol), int(maxit), *st)
+        impl.block(ts, *inputs(gam, par, Y.shape[0]), _sized(y0, n, "y0", exact=True), float(tol), int(maxit), *st)
 
-    def outputs_run(Y, gam, par, O):
-        run, (out,) = bind("outputs_run", "_outputs_p")
-        Y = _sized(Y, n, "Y", exact=True)
-        run(out, Y, *inputs(gam, par, Y.shape[0]), rows(O, nout, "O"))
+    def pointwise_run(kernel, width, what):
+        def run(Y, gam, par, O):
+            Y = _sized(Y, n, "Y", exact=True)
+            gam, par = inputs(gam, par, Y.shape[0])
+            if rows(O, width, what).shape[0] < Y.shape[0]:
+                raise ValueError(f"{what} must have a row for each of the {Y.shape[0]} points")
+            impl.pointwise_run(kernel, Y, gam, par, O)
 
-    def adm_values_run(Y, gam, par, V):
-        run, (adm,) = bind("adm_values_run", "_adm_values_p")
-        Y = _sized(Y, n, "Y", exact=True)
-        run(adm, Y, *inputs(gam, par, Y.shape[0]), rows(V, ncond, "V"))
-
-    def point(y, gam, par):
-        return _sized(y, n, "y"), _sized(gam, nin, "gam"), _sized(par, npar, "par")
+        return run
 
     def _resjac(y, yp, gam, par, r, Jy, Jyp):
-        call, (rj,) = bind("call_resjac", "_resjac_p")
         y, gam, par = point(y, gam, par)
         for a, shape, what in ((r, (n,), "r"), (Jy, (n, n), "Jy"), (Jyp, (n, nd), "Jyp")):
             if _out(a, _F8, len(shape), what).shape != shape:
                 raise ValueError(f"{what} has shape {a.shape}; the kernels need {shape}")
-        return call(rj, y, _sized(yp, nd, "yp"), gam, par, r, Jy, Jyp)
+        return impl.resjac(y, _sized(yp, nd, "yp"), gam, par, r, Jy, Jyp)
 
     def pointwise(name, size):
         def kernel(y, gam, par, out):
-            call, (k,) = bind("call_" + name, name + "_p")
             if _out(out, _F8, 1, "out").size < size:
                 raise ValueError(f"out has {out.size} entries; the kernel writes {size}")
-            return call(k, *point(y, gam, par), out)
+            return impl.point(name + "_p", *point(y, gam, par), out)
 
         kernel.__name__ = name
         return kernel
 
-    if getattr(mod, "_CLIB", None) is not None:
-        from . import runtime as _rt
-
-        lib = _rt.runtime()
-        if lib is not None:
-            # the C loops (runtime.c) with the C kernels: no Numba in the process
-            clib = mod._CLIB
-            addr = {k: ctypes.cast(getattr(clib, k), ctypes.c_void_p).value for k in ("_newton_p", "_resjac_p", "_adm_p", "_adm_values_p", "_outputs_p", "_blk_p")}
-            P = _rt.ptr
-            tables = (np.ascontiguousarray(mod.BLK_ROWS, dtype=np.int64), np.ascontiguousarray(mod.BLK_COLS, dtype=np.int64), np.ascontiguousarray(mod.BLK_LINEAR, dtype=np.uint8))
-
-            def bdf_run(alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):  # noqa: F811
-                Y, info, finfo, stats = status(Y, info, finfo, stats)
-                alpha, hist = _f1(alpha), _sized(hist, n, "hist", exact=True)
-                gam, par = inputs(gam, par, Y.shape[0])
-                _rt.check(lib.bdf_run(addr["_newton_p"], addr["_adm_p"], P(hpow), nd, ncond, P(alpha), alpha.size, float(h), P(hist), hist.shape[0], n,
-                                      P(gam), gam.shape[1], P(par), float(tol), int(maxit), P(Y), Y.shape[0], P(info), P(finfo), P(stats)), "bdf_run")
-
-            def radau_run(h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):  # noqa: F811
-                Y, info, finfo, stats = status(Y, info, finfo, stats)
-                gam, par = inputs(gam, par, 3 * Y.shape[0])
-                y0, W, cc = _sized(y0, n, "y0", exact=True), _f1(W), _f1(cc)
-                _rt.check(lib.radau_run(addr["_resjac_p"], addr["_adm_p"], P(hpow), nd, ncond, float(h), P(y0), n, P(gam), gam.shape[1], P(par), P(W), P(cc),
-                                        float(tol), int(maxit), P(Y), Y.shape[0], P(info), P(finfo), P(stats)), "radau_run")
-
-            def block_run(ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):  # noqa: F811
-                Y, info, finfo, stats = status(Y, info, finfo, stats)
-                ts = _f1(ts)
-                if ts.shape != (Y.shape[0],):
-                    raise ValueError(f"ts has shape {ts.shape}; Y has {Y.shape[0]} rows")
-                gam, par = inputs(gam, par, Y.shape[0])
-                y0 = _sized(y0, n, "y0", exact=True)
-                rows_, cols_, lin_ = tables
-                _rt.check(lib.block_run(addr["_blk_p"], addr["_adm_p"], ncond, int(mod.NBLK), int(mod.BLK_SIZE), P(rows_), P(cols_), P(lin_), P(ts), P(gam), gam.shape[1], P(par),
-                                        P(y0), n, float(tol), int(maxit), P(Y), Y.shape[0], P(info), P(finfo), P(stats)), "block_run")
-
-            def c_pointwise_run(name, width, what):
-                def run(Y, gam, par, O):
-                    Y = _sized(Y, n, "Y", exact=True)
-                    gam, par = inputs(gam, par, Y.shape[0])
-                    O = rows(O, width, what)
-                    if O.shape[0] < Y.shape[0]:
-                        raise ValueError(f"{what} must have a row for each of the {Y.shape[0]} points")
-                    lib.pointwise_run(addr[name], P(Y), n, Y.shape[0], P(gam), gam.shape[1], P(par), P(O), O.shape[1])
-
-                return run
-
-            outputs_run = c_pointwise_run("_outputs_p", nout, "O")  # noqa: F841
-            outputs_run.__name__ = "outputs_run"
-            adm_values_run = c_pointwise_run("_adm_values_p", ncond, "V")  # noqa: F841
-            adm_values_run.__name__ = "adm_values_run"
-            cfun = {k: getattr(clib, k) for k in addr}
-
-            def _resjac(y, yp, gam, par, r, Jy, Jyp):  # noqa: F811
-                y, gam, par = point(y, gam, par)
-                for a, shape, what in ((r, (n,), "r"), (Jy, (n, n), "Jy"), (Jyp, (n, nd), "Jyp")):
-                    if _out(a, _F8, len(shape), what).shape != shape:
-                        raise ValueError(f"{what} has shape {a.shape}; the kernels need {shape}")
-                yp = _sized(yp, nd, "yp")
-                return int(cfun["_resjac_p"](*[ctypes.c_void_p(P(a)) for a in (y, yp, gam, par, r, Jy, Jyp)]))
-
-            def pointwise(name, size):  # noqa: F811
-                fn = cfun[name + "_p"]
-                fn.restype = ctypes.c_int64
-
-                def kernel(y, gam, par, out):
-                    if _out(out, _F8, 1, "out").size < size:
-                        raise ValueError(f"out has {out.size} entries; the kernel writes {size}")
-                    arrays = (*point(y, gam, par), out)  # alive through the call
-                    return int(fn(*[ctypes.c_void_p(P(a)) for a in arrays]))
-
-                kernel.__name__ = name
-                return kernel
-
-            cfun["_resjac_p"].restype = ctypes.c_int64
-            mod._LOOPS = "C"
-    mod.__dict__.setdefault("_LOOPS", "Numba")
+    outputs_run = pointwise_run("_outputs_p", nout, "O")
+    adm_values_run = pointwise_run("_adm_values_p", ncond, "V")
+    outputs_run.__name__, adm_values_run.__name__ = "outputs_run", "adm_values_run"
     mod._resjac = _resjac
     mod._outputs = pointwise("_outputs", nout)
     mod._adm_values = pointwise("_adm_values", ncond)

@@ -109,6 +109,21 @@ static double norm2(const double *r, int64_t n) {
     return sqrt(s);
 }
 
+/* The status of a stopped loop (loops.py: info[0..3], finfo[0]); the
+ * caller sets finfo[1] where the Numba loop does. */
+static void newton_status(int64_t *info, double *finfo, int64_t status, int64_t n, int64_t eq, double norm) {
+    info[0] = status;
+    info[1] = n;
+    info[2] = eq;
+    finfo[0] = norm;
+}
+
+static void condition_status(int64_t *info, int64_t n, int64_t c) {
+    info[0] = 2;
+    info[1] = n;
+    info[3] = c;
+}
+
 /* Work arrays of a loop in one allocation; NULL if out of memory. */
 static double *work(int64_t n) { return (double *)calloc((size_t)(n > 0 ? n : 1), sizeof(double)); }
 
@@ -146,12 +161,8 @@ int64_t bdf_run(newton_t newton, pointwise_t adm, const double *HPOW, int64_t ND
             stats[1] += 1;
             stats[2] += 1;
             if (!solve_dense(A, N, d, N - NQ)) {
-                info[0] = 3;
-                info[1] = n;
-                info[2] = worst(r, N);
-                finfo[0] = norm2(r, N);
-                free(mem);
-                return 0;
+                newton_status(info, finfo, 3, n, worst(r, N), norm2(r, N));
+                goto done;
             }
             for (int64_t i = N - 1; i > ND - 1; --i) d[i] = d[i - NQ];
             for (int64_t j = 0; j < NQ; ++j) d[NQ + j] = c0 * d[j] + r[j];
@@ -172,21 +183,14 @@ int64_t bdf_run(newton_t newton, pointwise_t adm, const double *HPOW, int64_t ND
         if (!ok) {
             for (int64_t i = 0; i < ND; ++i) yp[i] = c0 * y[i] + base[i];
             newton(y, yp, g, par, c0, r, A, d);
-            info[0] = err == err ? 1 : 4;
-            info[1] = n;
-            info[2] = worst(r, N);
-            finfo[0] = norm2(r, N);
+            newton_status(info, finfo, err == err ? 1 : 4, n, worst(r, N), norm2(r, N));
             finfo[1] = err;
-            free(mem);
-            return 0;
+            goto done;
         }
         int64_t c = adm(y, g, par, vbuf);
         if (c >= 0) {
-            info[0] = 2;
-            info[1] = n;
-            info[3] = c;
-            free(mem);
-            return 0;
+            condition_status(info, n, c);
+            goto done;
         }
         for (int64_t j = nh - 1; j > 0; --j)
             for (int64_t i = 0; i < N; ++i) H[j * N + i] = H[(j - 1) * N + i];
@@ -195,6 +199,7 @@ int64_t bdf_run(newton_t newton, pointwise_t adm, const double *HPOW, int64_t ND
             Y[n * N + i] = y[i];
         }
     }
+done:
     free(mem);
     return 0;
 }
@@ -241,12 +246,8 @@ int64_t radau_run(resjac_t resjac, pointwise_t adm, const double *HPOW, int64_t 
             for (int64_t i = 0; i < M; ++i) d[i] = -R[i];
             stats[2] += 1;
             if (!solve_dense(A, M, d, M)) {
-                info[0] = 3;
-                info[1] = n;
-                info[2] = worst(R, M) % N;
-                finfo[0] = norm2(R, M);
-                free(mem);
-                return 0;
+                newton_status(info, finfo, 3, n, worst(R, M) % N, norm2(R, M));
+                goto done;
             }
             err = 0.0;
             for (int64_t s = 0; s < S; ++s)
@@ -264,21 +265,14 @@ int64_t radau_run(resjac_t resjac, pointwise_t adm, const double *HPOW, int64_t 
             errp = err;
         }
         if (!ok) {
-            info[0] = err == err ? 1 : 4;
-            info[1] = n;
-            info[2] = worst(R, M) % N;
-            finfo[0] = norm2(R, M);
+            newton_status(info, finfo, err == err ? 1 : 4, n, worst(R, M) % N, norm2(R, M));
             finfo[1] = err;
-            free(mem);
-            return 0;
+            goto done;
         }
         int64_t c = adm(Ys + (S - 1) * N, gam + (S * n + S - 1) * gs, par, vbuf);
         if (c >= 0) {
-            info[0] = 2;
-            info[1] = n;
-            info[3] = c;
-            free(mem);
-            return 0;
+            condition_status(info, n, c);
+            goto done;
         }
         for (int64_t i = 0; i < N; ++i) {
             yo[i] = yn[i];
@@ -287,6 +281,7 @@ int64_t radau_run(resjac_t resjac, pointwise_t adm, const double *HPOW, int64_t 
         }
         have_prev = 1;
     }
+done:
     free(mem);
     return 0;
 }
@@ -335,12 +330,8 @@ int64_t block_run(block_t blk, pointwise_t adm, int64_t NCOND, int64_t NBLK, int
                 }
                 stats[2] += 1;
                 if (!solve_dense(A, B, d, m)) {
-                    info[0] = 3;
-                    info[1] = n;
-                    info[2] = rows[worst(r, m)];
-                    finfo[0] = norm2(r, m);
-                    free(mem);
-                    return 0;
+                    newton_status(info, finfo, 3, n, rows[worst(r, m)], norm2(r, m));
+                    goto done;
                 }
                 err = 0.0;
                 for (int64_t j = 0; j < m; ++j) {
@@ -359,22 +350,15 @@ int64_t block_run(block_t blk, pointwise_t adm, int64_t NCOND, int64_t NBLK, int
             }
             if (!ok) {
                 blk(k, y, g, par, r, J);
-                info[0] = err == err ? 1 : 4;
-                info[1] = n;
-                info[2] = rows[worst(r, m)];
-                finfo[0] = norm2(r, m);
+                newton_status(info, finfo, err == err ? 1 : 4, n, rows[worst(r, m)], norm2(r, m));
                 finfo[1] = err;
-                free(mem);
-                return 0;
+                goto done;
             }
         }
         int64_t c = adm(y, g, par, vbuf);
         if (c >= 0) {
-            info[0] = 2;
-            info[1] = n;
-            info[3] = c;
-            free(mem);
-            return 0;
+            condition_status(info, n, c);
+            goto done;
         }
         for (int64_t i = 0; i < N; ++i) {
             yoo[i] = yo[i];
@@ -382,6 +366,7 @@ int64_t block_run(block_t blk, pointwise_t adm, int64_t NCOND, int64_t NBLK, int
             Y[n * N + i] = y[i];
         }
     }
+done:
     free(mem);
     return 0;
 }

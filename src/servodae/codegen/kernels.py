@@ -6,7 +6,8 @@ Numba functions of the same code as the fallback; the time loops in C
 (:mod:`.runtime`) with the C kernels, in Numba (:mod:`.loops`) with the
 Numba kernels.  The generated module holds the residual and its two Jacobians, the
 BDF Newton system and the admissibility conditions and outputs, with common
-subexpressions eliminated (``sympy.cse``) once, as Numba functions on data
+subexpressions eliminated once (in SymEngine, or SymPy when SymEngine cannot
+print the expressions: :mod:`.algebra`), as Numba functions on data
 pointers and as their C twin (``C_SOURCE``, built into ``k_<key>.so``
 beside the module).  With the C twin an empty cache costs a compiler run
 per model (0.05-0.2 s for a crane's form) instead of Numba's typing and
@@ -77,8 +78,6 @@ from typing import Sequence
 
 import numpy as np
 import sympy as sp
-from sympy.printing.c import C99CodePrinter
-from sympy.printing.pycode import PythonCodePrinter
 
 from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (CacheWarning: re-exported)
 from ..cachedir import sealed as _sealed
@@ -100,7 +99,7 @@ from .loader import (  # noqa: F401 (re-exported: the loading half of this modul
 from ..io import write_text
 from ..symbolic import DAE
 from ..symbolic import derivative, order_of, symbol
-from ..symbolic.jets import jacobian
+from .algebra import Algebra, NoC, algebra_for
 
 __all__ = ["Kernels", "compile_dae", "cache_dir", "CacheWarning"]
 
@@ -108,61 +107,31 @@ __all__ = ["Kernels", "compile_dae", "cache_dir", "CacheWarning"]
 _VERSION = "1"
 
 
-class _Expanded:
-    """Printer mixin: small integer powers as products (LLVM does not do it
-    for ``pow`` without fastmath, nor gcc), ``x**-1`` as a division, square
-    roots by :attr:`_SQRT`, rationals as float divisions."""
-
-    _SQRT = "math.sqrt"
-
-    def _print_Pow(self, expr, **kw):
-        b, e = expr.as_base_exp()
-        if e.is_Integer and 1 < abs(int(e)) <= 6:
-            base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"] + 1)
-            prod = "*".join([base] * abs(int(e)))
-            return f"({prod})" if e > 0 else f"(1.0/({prod}))"
-        if e == -1:
-            return f"(1.0/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'] + 1)})"
-        if e == sp.Rational(1, 2):
-            return f"{self._SQRT}({self._print(b)})"
-        return super()._print_Pow(expr, **kw)
-
-    def _print_Rational(self, expr):
-        return f"({float(expr.p)!r}/{float(expr.q)!r})"
-
-
-class _Printer(_Expanded, PythonCodePrinter):
-    """The Python (Numba) kernels' printer."""
-
-
 def _function(
     name: str,
     args: Sequence[str],
     unpack: list[str],
-    targets: list[tuple[str, sp.Expr]],
+    targets: list[tuple[str, object]],
+    alg: Algebra,
     ret: str | None = None,
     inline: bool = False,
     c: list | None = None,
 ) -> str:
     """The Numba function ``name``; with ``c`` (a list), its C twin is
-    appended to it (the same common subexpressions, printed by
-    :class:`_CPrinter`)."""
-    # order="none": the terms of a sum in SymPy's canonical order (deterministic)
-    # instead of sorted for reading: sorting took 40 % of the printing of the
-    # double pendulum's exact form (kernel_sources 25 s -> 16.6 s, bench/README.md)
-    printer = _Printer({"fully_qualified_modules": True, "order": "none"})
+    appended to it (the same common subexpressions, printed by the
+    algebra's C printer)."""
     exprs = [e for _, e in targets]
-    reps, red = sp.cse(exprs, symbols=sp.numbered_symbols("_c")) if exprs else ([], [])
+    reps, red = alg.cse(exprs)
     deco = "@njit(cache=True, error_model='numpy', inline='always')" if inline else "@njit(cache=True, error_model='numpy')"
     lines = [deco, f"def {name}({', '.join(args)}):"]
     lines += [f"    {u}" for u in unpack]
     for s, e in reps:
-        lines.append(f"    {s} = {printer.doprint(e)}")
+        lines.append(f"    {s} = {alg.python(e)}")
     for (tgt, _), e in zip(targets, red):
-        lines.append(f"    {tgt} = {printer.doprint(e)}")
+        lines.append(f"    {tgt} = {alg.python(e)}")
     lines.append(f"    return {ret}" if ret else "    return 0")
     if c is not None:
-        c.append(_c_function(name, args, unpack, targets, reps, red, ret, inline))
+        c.append(_c_function(name, args, unpack, targets, reps, red, ret, inline, alg))
     return "\n".join(lines)
 
 
@@ -181,43 +150,18 @@ def _function(
 _C_TYPES = {"c0": "double", "k": "int64_t"}
 
 
-class _CPrinter(_Expanded, C99CodePrinter):
-    """The C twin's printer: the same expansions as :class:`_Printer`, and
-    numbers printed as doubles that round-trip."""
-
-    _SQRT = "sqrt"
-
-    def _print_Integer(self, expr):
-        return f"{float(expr)!r}" if abs(int(expr)) < 2**53 else super()._print_Integer(expr)
-
-    def _print_Float(self, expr):
-        return repr(float(expr))
-
-
-class _NoC(Exception):
-    """An expression the C printer does not know: the module has no C twin."""
-
-
-def _c_print(printer: _CPrinter, e) -> str:
-    text = printer.doprint(e)
-    if printer._not_supported:
-        raise _NoC(", ".join(sorted(map(str, printer._not_supported)))[:200])
-    return text
-
-
 def _c_signature(name: str, args: Sequence[str], static: bool = False) -> str:
     params = ", ".join(f"{_C_TYPES[a]} {a}" if a in _C_TYPES else f"double *{a}" for a in args)
     return f"{'static inline int64_t' if static else 'int64_t'} {name}({params})"
 
 
-def _c_function(name, args, unpack, targets, reps, red, ret, inline) -> str:
-    printer = _CPrinter({"order": "none"})
+def _c_function(name, args, unpack, targets, reps, red, ret, inline, alg: Algebra) -> str:
     lines = [_c_signature(name, args, static=inline) + " {"]
     lines += [f"    const double {u};" for u in unpack]
     for s, e in reps:
-        lines.append(f"    const double {s} = {_c_print(printer, e)};")
+        lines.append(f"    const double {s} = {alg.c(e)};")
     for (tgt, _), e in zip(targets, red):
-        lines.append(f"    {tgt} = {_c_print(printer, e)};")
+        lines.append(f"    {tgt} = {alg.c(e)};")
     lines.append(f"    return {ret};" if ret else "    return 0;")
     lines.append("}")
     return "\n".join(lines)
@@ -245,7 +189,7 @@ def kernel_sources(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]], conditions:
     c: list | None = ["#include <math.h>", "#include <stdint.h>"]
     try:
         py = _kernel_source(dae, outputs, conditions, c)
-    except _NoC:
+    except NoC:
         return _kernel_source(dae, outputs, conditions, None), None
     return py, "\n\n".join(c) + "\n"
 
@@ -256,26 +200,26 @@ def _kernel_source(dae: DAE, outputs, conditions, c: list | None) -> str:
     qp = [symbol(f"_qp_{s.name}") for s in dae.q]
     yp = qp + list(dae.a_)
     F = [qp[i] - derivative(s) for i, s in enumerate(dae.q)] + [e.expr for e in dae.equations]
-    Jy = jacobian(F, y)
-    Jyp = jacobian(F, yp)
     subs = {}
     unpack = []
     for syms, pre, arr in ((y, "_y", "y"), (yp, "_yp", "yp"), (dae.input_symbols, "_g", "gam"), (dae.param_symbols, "_p", "par")):
         s, u = _local_names(syms, pre, arr)
         subs.update(s)
         unpack += u
-    used = set().union(*(sp.sympify(e).free_symbols for e in F + list(Jy) + list(Jyp))) if F else set()
+    used = set().union(*(sp.sympify(e).free_symbols for e in F)) if F else set()
     unknown = used - set(subs)
     if unknown:
         raise ValueError(f"{dae.name}: symbols {sorted(map(str, unknown))} are not variables, references or parameters")
-
-    def loc(e):
-        return sp.sympify(e).xreplace(subs)
+    alg = algebra_for(F + [e for _, e in outputs] + list(conditions), list(subs))
+    F = alg.convert(F)
+    Jy = alg.jacobian(F, y)
+    Jyp = alg.jacobian(F, yp)
+    loc = alg.local(subs)
 
     targets = [(f"r[{i}]", loc(e)) for i, e in enumerate(F)]
     # the kernels take data pointers (see loops.py): row-major flat indices
-    targets += [(f"Jy[{i * Jy.cols + j}]", loc(Jy[i, j])) for i in range(Jy.rows) for j in range(Jy.cols) if Jy[i, j] != 0]
-    targets += [(f"Jyp[{i * 2 * nq + j}]", loc(Jyp[i, j])) for i in range(Jyp.rows) for j in range(Jyp.cols) if Jyp[i, j] != 0]
+    targets += [(f"Jy[{i * len(y) + j}]", loc(e)) for i, row in enumerate(Jy) for j, e in enumerate(row) if e != 0]
+    targets += [(f"Jyp[{i * 2 * nq + j}]", loc(e)) for i, row in enumerate(Jyp) for j, e in enumerate(row) if e != 0]
     # Jyp is stored with ND = 2 nq columns (q', q_dot'), the same as yp.
     parts = [
         "# generated by servodae from " + dae.name.replace("\n", " "),
@@ -289,13 +233,13 @@ def _kernel_source(dae: DAE, outputs, conditions, c: list | None) -> str:
         f"NPAR = {len(dae.param_symbols)}",
         f"NOUT = {len(outputs)}",
         f"HPOW = np.array({newton_powers(dae)!r})",
-        _function("_resjac_p", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets, c=c),
-        _newton_source(F, Jy, Jyp, nq, loc, unpack, c),
+        _function("_resjac_p", ["y", "yp", "gam", "par", "r", "Jy", "Jyp"], unpack, targets, alg, c=c),
+        _newton_source(F, Jy, Jyp, nq, loc, unpack, alg, c),
     ]
     cond_lines = []
     for k, cond in enumerate(conditions):
         cond_lines.append((f"_v{k}", loc(cond)))
-    adm = _function("_adm_values_p", ["y", "gam", "par", "v"], unpack_for(unpack, ("y", "gam", "par")), [(f"v[{k}]", e) for k, (_, e) in enumerate(cond_lines)], c=c)
+    adm = _function("_adm_values_p", ["y", "gam", "par", "v"], unpack_for(unpack, ("y", "gam", "par")), [(f"v[{k}]", e) for k, (_, e) in enumerate(cond_lines)], alg, c=c)
     parts.append(adm)
     if c is not None:
         c.append(
@@ -316,17 +260,17 @@ def _kernel_source(dae: DAE, outputs, conditions, c: list | None) -> str:
             ]
         )
     )
-    parts.append(_function("_outputs_p", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)], c=c))
-    parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par")), c))
+    parts.append(_function("_outputs_p", ["y", "gam", "par", "o"], unpack_for(unpack, ("y", "gam", "par")), [(f"o[{k}]", loc(e)) for k, (_, e) in enumerate(outputs)], alg, c=c))
+    parts.append(_block_source(dae, y, F, loc, unpack_for(unpack, ("y", "gam", "par")), alg, c))
     return "\n\n\n".join(parts) + "\n"
 
 
-def _newton_source(F, Jy, Jyp, nq: int, loc, unpack, c: list | None = None) -> str:
+def _newton_source(F, Jy, Jyp, nq: int, loc, unpack, alg: Algebra, c: list | None = None) -> str:
     """``_newton_p(y, yp, gam, par, c0, r, A, d)`` (see :func:`_newton_targets`);
     for a purely algebraic DAE ``A = Jy`` and ``d = -r``: a call of
     ``_resjac_p`` then, not a second elimination of common subexpressions."""
     if nq:
-        return _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc), c=c)
+        return _function("_newton_p", ["y", "yp", "gam", "par", "c0", "r", "A", "d"], unpack, _newton_targets(F, Jy, Jyp, nq, loc, alg), alg, c=c)
     n = len(F)
     if c is not None:
         c.append(
@@ -348,7 +292,7 @@ def _newton_source(F, Jy, Jyp, nq: int, loc, unpack, c: list | None = None) -> s
     )
 
 
-def _newton_targets(F, Jy, Jyp, nq: int, loc) -> list[tuple[str, sp.Expr]]:
+def _newton_targets(F, Jy, Jyp, nq: int, loc, alg: Algebra) -> list[tuple[str, object]]:
     """The Newton system of a step in which ``yp[:ND] = c0 y[:ND] + base``
     (BDF), with the velocities eliminated: the first ``nq`` rows are
     ``q' - v = 0``, so ``dv = c0 dq + r[:nq]``, and the other rows give the
@@ -360,13 +304,13 @@ def _newton_targets(F, Jy, Jyp, nq: int, loc) -> list[tuple[str, sp.Expr]]:
     the step cost of the rotary crane rose by 17 % (measured,
     ``bench/README.md``); here the zeros drop out symbolically."""
     n = len(F)
-    c0 = sp.Symbol("c0", real=True)
+    c0 = alg.symbol("c0")
     out = [(f"r[{i}]", loc(e)) for i, e in enumerate(F)]
     for ii, i in enumerate(range(nq, n)):
-        dv = [Jy[i, nq + j] + c0 * Jyp[i, nq + j] for j in range(nq)]
-        row = [Jy[i, j] + c0 * Jyp[i, j] + c0 * dv[j] for j in range(nq)] + [Jy[i, j] for j in range(2 * nq, n)]
+        dv = [Jy[i][nq + j] + c0 * Jyp[i][nq + j] for j in range(nq)]
+        row = [Jy[i][j] + c0 * Jyp[i][j] + c0 * dv[j] for j in range(nq)] + [Jy[i][j] for j in range(2 * nq, n)]
         out += [(f"A[{ii * n + jj}]", loc(e)) for jj, e in enumerate(row)]
-        out.append((f"d[{ii}]", loc(-F[i] - sum((dv[j] * F[j] for j in range(nq)), sp.S.Zero))))
+        out.append((f"d[{ii}]", loc(-F[i] - sum((dv[j] * F[j] for j in range(nq)), alg.zero))))
     return out
 
 
@@ -402,7 +346,7 @@ def block_triangular(dae: DAE) -> list[tuple[list[int], list[int]]] | None:
     return blocks
 
 
-def _block_source(dae: DAE, y, F, loc, unpack, c: list | None = None) -> str:
+def _block_source(dae: DAE, y, F, loc, unpack, alg: Algebra, c: list | None = None) -> str:
     """Kernels ``_blk(k, y, gam, par, r, J)`` (residual rows of block ``k``
     and their Jacobian in the block's unknowns) and the block tables used by
     ``block_run``; an empty table when the DAE has no block structure."""
@@ -417,13 +361,14 @@ def _block_source(dae: DAE, y, F, loc, unpack, c: list | None = None) -> str:
     for k, (rr, cc) in enumerate(blocks):
         rows[k, : len(rr)] = rr
         cols[k, : len(cc)] = cc
-        R = sp.Matrix([F[i] for i in rr])
-        J = jacobian(list(R), [y[j] for j in cc])
-        linear.append(not (J.free_symbols & {y[j] for j in cc}))
-        tg = [(f"r[{a}]", loc(R[a])) for a in range(R.rows)]
-        tg += [(f"J[{a * size + b}]", loc(J[a, b])) for a in range(J.rows) for b in range(J.cols) if J[a, b] != 0]
+        R = [F[i] for i in rr]
+        J = alg.jacobian(R, [y[j] for j in cc])
+        unknowns = {y[j].name for j in cc}
+        linear.append(not any(alg.free_names(e) & unknowns for row in J for e in row))
+        tg = [(f"r[{a}]", loc(e)) for a, e in enumerate(R)]
+        tg += [(f"J[{a * size + b}]", loc(e)) for a, row in enumerate(J) for b, e in enumerate(row) if e != 0]
         # inlined: a call per block per point otherwise costs more than the block
-        funcs.append(_function(f"_blk{k}", ["y", "gam", "par", "r", "J"], unpack, tg, inline=True, c=c))
+        funcs.append(_function(f"_blk{k}", ["y", "gam", "par", "r", "J"], unpack, tg, alg, inline=True, c=c))
     lines.append(f"BLK_ROWS = np.array({rows.tolist()!r}, dtype=np.int64)")
     lines.append(f"BLK_COLS = np.array({cols.tolist()!r}, dtype=np.int64)")
     lines.append(f"BLK_LINEAR = np.array({[bool(v) for v in linear] or [False]!r})")
@@ -487,6 +432,7 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
             repr([s.name for s in dae.input_symbols]),
             repr([s.name for s in dae.param_symbols]),
             (Path(__file__).parent / "loops.py").read_text(),
+            (Path(__file__).parent / "algebra.py").read_text(),
             Path(__file__).read_text(),
         ]
     )

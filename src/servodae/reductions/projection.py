@@ -76,6 +76,7 @@ import sympy as sp
 from ..symbolic import DAE, Equation
 from ..errors import SplitError
 from ..symbolic import derivative, diff_t
+from ..symbolic.jets import trig_cancel
 from ..problems import ServoProblem
 from .extension import pivot_split, sample_point
 from .minimal import minimal_split as _minimal_split
@@ -87,7 +88,7 @@ def _clear_denominators(v: sp.Matrix) -> tuple[sp.Matrix, sp.Expr]:
     """``(d v, d)`` with ``d`` the lcm of the denominators of the entries of ``v``."""
     dens = [sp.fraction(sp.together(e))[1] for e in v]
     d = reduce(sp.lcm, dens, sp.S.One)
-    return v.applyfunc(lambda e: sp.simplify(sp.cancel(e * d))), d
+    return v.applyfunc(lambda e: trig_cancel(e * d)), d
 
 
 def _null_space(A: sp.Matrix, pivots: Sequence[int]) -> sp.Matrix:
@@ -102,8 +103,8 @@ def _null_space(A: sp.Matrix, pivots: Sequence[int]) -> sp.Matrix:
     k, n = A.shape
     free = [j for j in range(n) if j not in pivots]
     Ab = A[:, list(pivots)]
-    det = sp.simplify(Ab.det())
-    sol = (Ab.adjugate() * A[:, free]).applyfunc(lambda e: sp.simplify(e / det))
+    det = trig_cancel(Ab.det())
+    sol = (Ab.adjugate() * A[:, free]).applyfunc(lambda e: trig_cancel(e / det))
     cols = []
     for c, j in enumerate(free):
         v = sp.zeros(n, 1)
@@ -177,7 +178,7 @@ def _blocks(servo: ServoProblem, mu2: list) -> dict:
     D = sp.zeros(*D12.shape)
     for r, i in enumerate(i1 + i2):
         D[i, :] = D12[r, :]
-    MD = (servo.M * D).applyfunc(sp.simplify)
+    MD = (servo.M * D).applyfunc(trig_cancel)
     A = MD.T
     pivots = pivot_split(A, mu, sample_point(servo, mu), "(M D)^T (the projected mass matrix D^T M D must be nonsingular)")
     L = _null_space(A, pivots).T
@@ -190,7 +191,7 @@ def _blocks(servo: ServoProblem, mu2: list) -> dict:
         D=D,
         L=L,
         dK=(L * servo.M)[:, i2] * C2.adjugate(),
-        d=sp.factor(sp.simplify(C2.det())),
+        d=trig_cancel(C2.det()),
     )
 
 

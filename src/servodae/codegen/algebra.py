@@ -1,0 +1,381 @@
+"""The algebra of kernel generation: Jacobians, common subexpressions and
+printing, in SymEngine (C++) when the expressions allow it, else in SymPy.
+
+:func:`servodae.codegen.kernels.kernel_sources` builds every kernel of a
+generated module from the residual ``F`` of a DAE: its Jacobians, the
+Newton system of a BDF step, the blocks of the flat form, and for each
+kernel one elimination of common subexpressions printed twice, as Python
+for Numba and as C.  An :class:`Algebra` is what that construction needs of
+a computer algebra system: conversion, substitution of the local names,
+differentiation, elimination of common subexpressions and the two printers.
+
+Why two (measured on this 2-core machine, ``bench/README.md``): for the
+exact inverse of the double-pendulum crane (14 equations of about 30,000
+operations, a 412 kB module) SymPy took 30 s in a slow hour -- its
+``cse`` 46 % of it (the search for common argument subsets of sums and
+products, ``opt_cse``, most of that), converting SymEngine's derivatives
+back 18 %, substituting the local names 12 % and printing 18 % -- and
+SymEngine's conversion, derivatives, ``cse`` and the printers below a
+fraction of it.  That form is the longest single task of a fresh
+``servodae reproduce``.  :class:`SymEngineAlgebra` never converts back:
+the expressions stay in SymEngine from the residual to the printed text.
+
+SymEngine has no assumptions and matches symbols by name, and it knows
+fewer functions than SymPy; :func:`algebra_for` takes it only when every
+symbol name is unique and every function is one its printers know
+(:data:`_SE_FUNCTIONS`), and SymPy otherwise (with the printers that
+expand small integer powers, as SymPy's own do not).  Either way both
+twins of a kernel print the same tree in the same order, so the C and
+Numba kernels give the same numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.pycode import PythonCodePrinter
+
+from ..symbolic.jets import _se_safe, _symengine, jacobian
+
+__all__ = ["Algebra", "SymPyAlgebra", "SymEngineAlgebra", "algebra_for", "NoC"]
+
+
+class NoC(Exception):
+    """An expression the C printer does not know: the module has no C twin."""
+
+
+class Algebra:
+    """What kernel generation needs of a computer algebra system.
+
+    ``convert(exprs)`` takes SymPy expressions into the algebra;
+    ``local(mapping)`` returns a function that renames symbols (SymPy
+    symbol to SymPy symbol) in the algebra's expressions;
+    ``jacobian(exprs, variables)`` a list of rows; ``cse(exprs)`` the pairs
+    ``(name, expression)`` in order and the reduced expressions;
+    ``python(e)`` and ``c(e)`` the printed expression.
+    """
+
+    zero: object
+
+    def symbol(self, name: str):
+        raise NotImplementedError
+
+    def convert(self, exprs: Sequence) -> list:
+        raise NotImplementedError
+
+    def local(self, mapping: dict):
+        raise NotImplementedError
+
+    def jacobian(self, exprs: Sequence, variables: Sequence) -> list[list]:
+        raise NotImplementedError
+
+    def free_names(self, e) -> set[str]:
+        raise NotImplementedError
+
+    def cse(self, exprs: list) -> tuple[list[tuple[str, object]], list]:
+        raise NotImplementedError
+
+    def python(self, e) -> str:
+        raise NotImplementedError
+
+    def c(self, e) -> str:
+        raise NotImplementedError
+
+
+# -- SymPy ----------------------------------------------------------------------------------
+
+
+class _Expanded:
+    """Printer mixin: small integer powers as products (LLVM does not do it
+    for ``pow`` without fastmath, nor gcc), ``x**-1`` as a division, square
+    roots by :attr:`_SQRT`, rationals as float divisions."""
+
+    _SQRT = "math.sqrt"
+
+    def _print_Pow(self, expr, **kw):
+        b, e = expr.as_base_exp()
+        if e.is_Integer and 1 < abs(int(e)) <= 6:
+            base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"] + 1)
+            prod = "*".join([base] * abs(int(e)))
+            return f"({prod})" if e > 0 else f"(1.0/({prod}))"
+        if e == -1:
+            return f"(1.0/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'] + 1)})"
+        if e == sp.Rational(1, 2):
+            return f"{self._SQRT}({self._print(b)})"
+        return super()._print_Pow(expr, **kw)
+
+    def _print_Rational(self, expr):
+        return f"({float(expr.p)!r}/{float(expr.q)!r})"
+
+
+class _Printer(_Expanded, PythonCodePrinter):
+    """The Python (Numba) kernels' printer."""
+
+
+class _CPrinter(_Expanded, C99CodePrinter):
+    """The C twin's printer: the same expansions as :class:`_Printer`, and
+    numbers printed as doubles that round-trip."""
+
+    _SQRT = "sqrt"
+
+    def _print_Integer(self, expr):
+        return f"{float(expr)!r}" if abs(int(expr)) < 2**53 else super()._print_Integer(expr)
+
+    def _print_Float(self, expr):
+        return repr(float(expr))
+
+
+class SymPyAlgebra(Algebra):
+    """Kernel generation in SymPy (any expression SymPy can print)."""
+
+    zero = sp.S.Zero
+
+    def __init__(self):
+        # order="none": the terms of a sum in SymPy's canonical order (deterministic)
+        # instead of sorted for reading: sorting took 40 % of the printing of the
+        # double pendulum's exact form (kernel_sources 25 s -> 16.6 s, bench/README.md)
+        self._py = _Printer({"fully_qualified_modules": True, "order": "none"})
+        self._c = _CPrinter({"order": "none"})
+
+    def symbol(self, name: str):
+        return sp.Symbol(name, real=True)
+
+    def convert(self, exprs):
+        return [sp.sympify(e) for e in exprs]
+
+    def local(self, mapping):
+        return lambda e: sp.sympify(e).xreplace(mapping)
+
+    def jacobian(self, exprs, variables):
+        J = jacobian(list(exprs), list(variables))
+        return [[J[i, j] for j in range(J.cols)] for i in range(J.rows)]
+
+    def free_names(self, e):
+        return {s.name for s in sp.sympify(e).free_symbols}
+
+    def cse(self, exprs):
+        reps, red = sp.cse(exprs, symbols=sp.numbered_symbols("_c")) if exprs else ([], [])
+        return [(str(s), e) for s, e in reps], list(red)
+
+    def python(self, e):
+        return self._py.doprint(e)
+
+    def c(self, e):
+        text = self._c.doprint(e)
+        if self._c._not_supported:
+            raise NoC(", ".join(sorted(map(str, self._c._not_supported)))[:200])
+        return text
+
+
+# -- SymEngine ------------------------------------------------------------------------------
+
+#: SymEngine functions by name: (Python, C) of the printed call.
+_SE_FUNCTIONS = {
+    "sin": ("math.sin", "sin"),
+    "cos": ("math.cos", "cos"),
+    "tan": ("math.tan", "tan"),
+    "exp": ("math.exp", "exp"),
+    "log": ("math.log", "log"),
+}
+
+# precedence of a printed subexpression: a sum, a product (or a negation), an atom
+_ADD, _MUL, _ATOM = 1, 2, 3
+
+
+def _negative(x) -> bool:
+    """Whether ``x`` is a negative real number."""
+    if not x.is_Number:
+        return False
+    try:
+        return float(x) < 0.0
+    except (TypeError, ValueError):  # complex
+        return False
+
+
+def _negative_rational(x) -> bool:
+    """Whether ``x`` is a negative integer or fraction (an exponent that
+    puts its power in a denominator)."""
+    return x.is_Rational and float(x) < 0.0
+
+
+class _SEPrinter:
+    """Prints a SymEngine expression as Python (``c=False``) or C: the same
+    operations in the same order in both, numbers as doubles that
+    round-trip, small integer powers as products, ``x**-n`` and ``x**-1/2``
+    in a denominator, square roots by ``sqrt``."""
+
+    def __init__(self, se, c: bool, names: dict[str, str]):
+        self.se = se
+        self.c = c
+        self.names = names  # symbol renames (common subexpressions)
+        self.sqrt = "sqrt" if c else "math.sqrt"
+        self.pow = "pow" if c else "math.pow"
+
+    def doprint(self, e) -> str:
+        return self._p(e)[0]
+
+    def _number(self, e) -> tuple[str, int]:
+        if e.is_Integer:
+            v = int(e)
+            text = repr(float(v)) if abs(v) < 2**53 else f"{v}.0"
+        elif e.is_Rational:
+            return f"({float(e.p)!r}/{float(e.q)!r})", _ATOM
+        else:
+            v = complex(e)
+            if v.imag != 0.0:
+                raise ValueError(f"complex number {e} in a kernel")
+            text = repr(float(v.real))
+        return (text, _ATOM) if not text.startswith("-") else (text, _MUL)
+
+    def _p(self, e) -> tuple[str, int]:
+        if e.is_Symbol:
+            name = e.name
+            return self.names.get(name, name), _ATOM
+        if e.is_Number or e.is_number:
+            return self._number(e)
+        if e.is_Add:
+            return self._add(e)
+        if e.is_Mul:
+            return self._mul(e)
+        if e.is_Pow:
+            return self._pow(e)
+        if e.is_Function:
+            name = type(e).__name__
+            if name not in _SE_FUNCTIONS:
+                raise ValueError(f"no printer for the function {name}")
+            fn = _SE_FUNCTIONS[name][1 if self.c else 0]
+            return f"{fn}({', '.join(self._p(a)[0] for a in e.args)})", _ATOM
+        raise ValueError(f"no printer for {type(e).__name__}: {e}")
+
+    @staticmethod
+    def _factor(t: tuple[str, int]) -> str:
+        """``t`` as a factor of a product: an atom, or in parentheses."""
+        return t[0] if t[1] == _ATOM else f"({t[0]})"
+
+    def _add(self, e) -> tuple[str, int]:
+        out = ""
+        for k, term in enumerate(e.args):
+            neg, mag = self._split_sign(term)
+            text = self._p(mag)
+            text = self._factor(text) if (neg and text[1] == _ADD) else text[0]
+            if k == 0:
+                out = f"-{text}" if neg else text
+            else:
+                out += f" - {text}" if neg else f" + {text}"
+        return out, _ADD
+
+    def _split_sign(self, term):
+        """``(True, -term)`` when ``term`` prints with a leading minus (a
+        negative number, or a product with a negative coefficient), else
+        ``(False, term)``."""
+        if _negative(term):
+            return True, -term
+        if term.is_Mul and _negative(term.args[0]):
+            c, rest = term.args[0], term.args[1:]
+            if c == -1:
+                return True, rest[0] if len(rest) == 1 else self.se.Mul(*rest)
+            return True, self.se.Mul(-c, *rest)
+        return False, term
+
+    def _mul(self, e) -> tuple[str, int]:
+        args = list(e.args)
+        sign = ""
+        if args[0].is_Number and args[0] == -1:
+            sign, args = "-", args[1:]
+        num, den = [], []
+        for a in args:
+            if a.is_Pow and _negative_rational(a.args[1]):
+                den.append(self._pow_parts(a.args[0], -a.args[1]))
+            else:
+                num.append(self._p(a))
+        text = "*".join(self._factor(t) for t in num) if num else "1.0"
+        if den:
+            d = self._factor(den[0]) if len(den) == 1 else "(" + "*".join(self._factor(t) for t in den) + ")"
+            text = f"{text}/{d}"
+        return sign + text, _MUL
+
+    def _pow_parts(self, b, n) -> tuple[str, int]:
+        """``b**n`` for a positive exponent ``n`` (a SymEngine number)."""
+        if n.is_Integer and int(n) == 1:
+            return self._p(b)
+        if n.is_Integer and int(n) <= 6:
+            base = self._factor(self._p(b))
+            return "(" + "*".join([base] * int(n)) + ")", _ATOM
+        if n.is_Rational and not n.is_Integer and n.p == 1 and n.q == 2:
+            return f"{self.sqrt}({self._p(b)[0]})", _ATOM
+        return f"{self.pow}({self._p(b)[0]}, {self._p(n)[0]})", _ATOM
+
+    def _pow(self, e) -> tuple[str, int]:
+        b, n = e.args
+        if _negative_rational(n):
+            return f"1.0/{self._factor(self._pow_parts(b, -n))}", _MUL
+        if n.is_Number:
+            return self._pow_parts(b, n)
+        return f"{self.pow}({self._p(b)[0]}, {self._p(n)[0]})", _ATOM
+
+
+class SymEngineAlgebra(Algebra):
+    """Kernel generation in SymEngine: the expressions are converted once
+    and never converted back (symbols matched by name)."""
+
+    def __init__(self, se):
+        self.se = se
+        self.zero = se.Integer(0)
+        self._names: dict[str, str] = {}
+
+    def symbol(self, name: str):
+        return self.se.Symbol(name)
+
+    def convert(self, exprs):
+        return [self.se.sympify(e) for e in exprs]
+
+    def local(self, mapping):
+        se = self.se
+        m = {se.Symbol(a.name): se.Symbol(b.name) for a, b in mapping.items()}
+        return lambda e: (e if isinstance(e, se.Basic) else se.sympify(e)).xreplace(m)
+
+    def jacobian(self, exprs, variables):
+        V = [self.se.Symbol(v.name) if isinstance(v, sp.Basic) else v for v in variables]
+        return [[e.diff(v) for v in V] for e in exprs]
+
+    def free_names(self, e):
+        return {s.name for s in e.free_symbols}
+
+    def cse(self, exprs):
+        if not exprs:
+            return [], []
+        reps, red = self.se.cse(list(exprs))
+        names = {}
+        for k, (s, _) in enumerate(reps):
+            names[s.name] = f"_c{k}"
+        self._names = names
+        return [(names[s.name], e) for s, e in reps], list(red)
+
+    def python(self, e):
+        return _SEPrinter(self.se, False, self._names).doprint(e)
+
+    def c(self, e):
+        return _SEPrinter(self.se, True, self._names).doprint(e)
+
+
+def _se_printable(e: sp.Expr) -> bool:
+    return _se_safe(e) and all(type(f).__name__ in _SE_FUNCTIONS for f in e.atoms(sp.Function))
+
+
+def algebra_for(exprs: Sequence, extra_symbols: Sequence = ()) -> Algebra:
+    """:class:`SymEngineAlgebra` when SymEngine is installed, every function
+    in ``exprs`` is one it prints and no two of their symbols (and
+    ``extra_symbols``) share a name; else :class:`SymPyAlgebra`."""
+    se = _symengine()
+    if se is None:  # pragma: no cover - SymEngine is a dependency
+        return SymPyAlgebra()
+    exprs = [sp.sympify(e) for e in exprs]
+    if not all(_se_printable(e) for e in exprs):
+        return SymPyAlgebra()
+    by_name: dict = {}
+    for s in set().union(*(e.free_symbols for e in exprs)) | set(extra_symbols) if exprs else set(extra_symbols):
+        if not isinstance(s, sp.Symbol) or by_name.setdefault(s.name, s) != s:
+            return SymPyAlgebra()
+    return SymEngineAlgebra(se)

@@ -137,3 +137,56 @@ def test_both_algebras_generate_kernels_that_agree(monkeypatch, tmp_path):
     a, b = outs["sympy"], outs["symengine"]
     assert np.any(a != 0.0)
     np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
+
+
+# -- SymEngine in the reductions (servodae.symbolic.jets) -----------------------------------
+def _polynomials():
+    from hypothesis import strategies as st
+
+    a, b = sp.symbols("a b", positive=True)
+    atoms = st.sampled_from([x, y, a, b, sp.sin(x), sp.cos(y), sp.sin(a + b), sp.Rational(-3, 2), sp.Integer(2)])
+    return st.recursive(atoms, lambda inner: st.one_of(st.builds(sp.Add, inner, inner), st.builds(sp.Mul, inner, inner), st.builds(lambda e, k: e**k, inner, st.integers(1, 3))), max_leaves=12)
+
+
+def test_symengine_expansion_is_sympys_expression_with_the_assumptions_kept():
+    from hypothesis import given, settings
+
+    from servodae.symbolic import jets
+
+    @settings(max_examples=60, deadline=None, derandomize=True)
+    @given(_polynomials())
+    def check(e):
+        got = jets.expand(e)
+        assert got == sp.expand(e) and sp.srepr(got) == sp.srepr(sp.expand(e))
+        assert got.free_symbols == e.free_symbols  # the same symbols: real, positive
+
+    check()
+
+
+def test_symengine_derivatives_and_jacobians_are_sympys():
+    from servodae.symbolic import jets
+    from servodae.symbolic import derivative
+
+    e = x**3 * sp.sin(y) - sp.cos(x * y) ** 2 / (1 + z**2)
+    want = sp.diff(e, x) * derivative(x) + sp.diff(e, y) * derivative(y)
+    got = jets.diff_t(e, [x, y])
+    assert sp.srepr(got) == sp.srepr(want) and all(s.is_real for s in got.free_symbols)
+    J = jets.jacobian([e, x * y], [x, y, z])
+    assert J == sp.Matrix([e, x * y]).jacobian([x, y, z])
+
+
+def test_trig_cancel_finds_the_pythagorean_common_factors():
+    from servodae.symbolic.jets import trig_cancel, trig_normal
+
+    s, c = sp.sin(x), sp.cos(x)
+    assert trig_cancel((s**3 + s * c**2) / s) == 1
+    assert trig_cancel(y * (s**4 - c**4) / (s**2 - c**2)) == y
+    assert trig_normal(s**3) == s - s * c**2
+    e = (y * s**2 + y * c**2 - 2 * z) / (sp.sin(z) ** 2 + sp.cos(z) ** 2)
+    assert trig_cancel(e) == y - 2 * z
+
+
+def test_what_symengine_would_not_print_is_generated_by_sympy():
+    for e in (sp.Max(x, y), sp.Piecewise((x, y > 0), (z, True)), sp.sign(x) * y, x + sp.I * y, sp.oo * x, sp.atan2(x, y)):
+        assert isinstance(algebra.algebra_for([e]), algebra.SymPyAlgebra), e
+    assert isinstance(algebra.algebra_for([sp.pi * x + sp.Float(0.5) * sp.exp(y) / sp.log(z)]), algebra.SymEngineAlgebra)

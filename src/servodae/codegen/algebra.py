@@ -360,8 +360,22 @@ class SymEngineAlgebra(Algebra):
         return _SEPrinter(self.se, True, self._names).doprint(e)
 
 
+_SE_NODES = (sp.Add, sp.Mul, sp.Pow, sp.Symbol, sp.Integer, sp.Rational, sp.Float, sp.NumberSymbol)
+_SE_SYMPY_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.exp, sp.log)
+assert {f.__name__ for f in _SE_SYMPY_FUNCTIONS} == set(_SE_FUNCTIONS)
+
+
 def _se_printable(e: sp.Expr) -> bool:
-    return _se_safe(e) and all(type(f).__name__ in _SE_FUNCTIONS for f in e.atoms(sp.Function))
+    """Whether every node of ``e`` is one the SymEngine printers know: sums,
+    products, powers, symbols, finite numbers and the functions of
+    :data:`_SE_FUNCTIONS` (no ``Abs``, ``Max``, ``Piecewise``, relations
+    or infinities)."""
+    for node in sp.preorder_traversal(e):
+        if isinstance(node, _SE_SYMPY_FUNCTIONS):
+            continue
+        if not isinstance(node, _SE_NODES) or (node.is_Number and not node.is_finite):
+            return False
+    return _se_safe(e)
 
 
 def algebra_for(exprs: Sequence, extra_symbols: Sequence = ()) -> Algebra:

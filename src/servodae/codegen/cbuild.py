@@ -25,13 +25,26 @@ __all__ = ["c_compiler", "compile_c", "load_library", "C_OPT_LIMIT"]
 CC_LOCK = threading.Lock()
 
 #: C sources longer than this are compiled without optimization (-O0).
-#: gcc's register allocation grows faster than linearly with the length of
-#: one straight-line function: the double pendulum's exact form (490 kB of
-#: C) takes 44 s at -O2 and 41 s at -O1 (IRA and LRA three quarters of it;
-#: no -fira-* setting helped), 1.1 s at -O0; a crane's forms (10-70 kB)
-#: 0.05-1.7 s at -O2.  At -O0 that kernel's exact solve on 20,001 points
-#: takes 28 ms, against 23 ms with the Numba kernel (which compiles in 20 s).
-C_OPT_LIMIT = 200_000
+#: The kernels are straight-line code dominated by sin, cos, sqrt and
+#: divisions, and gcc's optimization of one long function grows faster
+#: than linearly with its length.  Measured on this 2-core machine (kernels
+#: of the SymEngine printers, a ``_newton_p`` call in a C harness):
+#:
+#: ========================================  ======  ====================  ===================
+#: kernel (C source)                          chars   compile -O0/-O1/-O2   call -O0/-O1/-O2
+#: ========================================  ======  ====================  ===================
+#: double pendulum, exact form                456 k   0.98 / 61 / 76 s      13.1 us / - / -
+#: rotary, projected index-3 form (P1)-(P3)    84 k   0.21 / 1.96 / 2.46 s  0.93 / 1.79 / 1.03 us
+#: rotary, minimally extended (21a)-(21e)      56 k   0.22 / 1.47 / 1.94 s  1.31 / 1.00 / 1.34 us
+#: rotary, index-5 form (23a)-(23b)            37 k   0.21 / 0.75 / 1.00 s  0.67 / 0.65 / 0.58 us
+#: rotary, flat index-1 form (13a)-(13d)       27 k   0.18 / 0.46 / 0.64 s  0.87 / 0.77 / 0.67 us
+#: ========================================  ======  ====================  ===================
+#:
+#: Above 30 kB the optimized call is no faster (the kernels are not where
+#: those forms' time goes), while the compiler costs seconds of a fresh
+#: ``servodae reproduce``; the kernels that loops and sweeps run hot (the
+#: index-3 forms of the cranes, 6-10 kB) stay at -O2.
+C_OPT_LIMIT = 30_000
 
 #: ``-ffp-contract=off``: no fused multiply-adds (gcc contracts by default on
 #: targets that have them, e.g. aarch64; LLVM, under Numba, does not), so

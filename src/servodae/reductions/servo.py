@@ -53,6 +53,7 @@ import sympy as sp
 from ..errors import ModelError
 from ..problems import ServoProblem
 from ..symbolic import DAE, Equation, derivative, tidy
+from ..symbolic.jets import expand
 from ..symbolic.store import stored
 from .extension import _tilde, extend, pivot_columns, roles as _roles, sample_point
 from .minimal import minimal_form, minimal_index5_form, minimal_split
@@ -196,13 +197,13 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
         cols = _pivot_columns(Jn[b, :])
         Jb = J.extract(b, cols)
         Jd = J.extract([d], cols)
-        det = sp.expand(Jb.det(method="berkowitz"))
-        wb = (Jd * Jb.adjugate(method="berkowitz")).applyfunc(sp.expand)
+        det = expand(Jb.det(method="berkowitz"))
+        wb = (Jd * Jb.adjugate(method="berkowitz")).applyfunc(expand)
         h = -det * rows[d] + sum((wb[0, j] * rows[b[j]] for j in range(len(b))), sp.S.Zero)
     else:
         det = sp.S.One
         h = rows[d]
-    h = sp.expand(h.xreplace({s: 0 for s in top}))
+    h = expand(h.xreplace({s: 0 for s in top}))
     h = _without_factors_of(tidy(h), tidy(det))
     hats = sorted(h.free_symbols & {s for s in velocity if s in dae.dummies}, key=str)
     if hats:
@@ -220,7 +221,7 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
                 f"{servo.name}: round {rnd} of minimal extension finds a hidden constraint on velocity level "
                 f"(from the equation of motion for {dae.equations[idx[d]].row}); servodae extends position-level constraints only"
             )
-    h = tidy(sp.expand(hv0))
+    h = tidy(expand(hv0))
     if h == 0:  # pragma: no cover - a zero combination means a dependent system
         raise ModelError(f"{servo.name}: the equations of motion are dependent (round {rnd})")
     return h
@@ -234,10 +235,10 @@ def _eliminate_hats(dae: DAE, h: sp.Expr, velocity) -> sp.Expr:
     Kp = sp.Matrix(first)
     A = Kp.jacobian(sp.Matrix(hats))
     rest = Kp.xreplace({s: 0 for s in hats})
-    det = sp.expand(A.det(method="berkowitz"))
+    det = expand(A.det(method="berkowitz"))
     adj = A.adjugate(method="berkowitz")
     # A hats + rest = 0  ->  det * hats = -adj rest
-    scaled = (-adj * rest).applyfunc(sp.expand)
+    scaled = (-adj * rest).applyfunc(expand)
     degree = max(sp.Poly(h, *hats).total_degree(), 1) if h.free_symbols & set(hats) else 0
     # h is polynomial in the hats: multiply by det^degree and substitute det * hat
     poly = sp.Poly(h, *hats)
@@ -247,7 +248,7 @@ def _eliminate_hats(dae: DAE, h: sp.Expr, velocity) -> sp.Expr:
         for e, s in zip(monom, range(len(hats))):
             term *= scaled[s] ** e
         out += term
-    return _without_factors_of(tidy(sp.expand(out)), tidy(det))
+    return _without_factors_of(tidy(expand(out)), tidy(det))
 
 
 def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:
@@ -267,9 +268,9 @@ def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:
         coeff, hfac = sp.factor_list(h)
     except sp.PolynomialError:  # pragma: no cover - not polynomial in any generators
         return h
-    spurious = {sp.expand(f) for f, _ in dfac} | {sp.expand(-f) for f, _ in dfac}
-    kept = [f**k for f, k in hfac if sp.expand(f) not in spurious]
-    return sp.expand(coeff * sp.Mul(*kept)) if kept else h
+    spurious = {expand(f) for f, _ in dfac} | {expand(-f) for f, _ in dfac}
+    kept = [f**k for f, k in hfac if expand(f) not in spurious]
+    return expand(coeff * sp.Mul(*kept)) if kept else h
 
 
 def _sin_normal(e: sp.Expr) -> sp.Expr:
@@ -283,7 +284,7 @@ def _sin_normal(e: sp.Expr) -> sp.Expr:
         arg, k = x.base.args[0], int(x.exp)
         return sp.cos(arg) ** (k % 2) * (1 - sp.sin(arg) ** 2) ** (k // 2)
 
-    return sp.expand(sp.expand(e).replace(is_cos_power, lower))
+    return expand(expand(e).replace(is_cos_power, lower))
 
 
 def _pivot_columns(A: np.ndarray) -> list[int]:

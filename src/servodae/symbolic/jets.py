@@ -147,13 +147,13 @@ def _se_safe(expr: sp.Expr) -> bool:
 
 def _diff_t_se(expr: sp.Expr, free: list[sp.Symbol]) -> sp.Expr:
     E = _se.sympify(expr)
-    by_name = {sp.Symbol(s.name): s for s in expr.free_symbols}
+    by_name = {s.name: s for s in expr.free_symbols}
     out = _se.Integer(0)
     for s in free:
         d = derivative(s, 1)
-        by_name[sp.Symbol(d.name)] = d
+        by_name[d.name] = d
         out = out + E.diff(_se.Symbol(s.name)) * _se.Symbol(d.name)
-    return sp.sympify(out).xreplace(by_name)
+    return _from_se(out, by_name, {})
 
 
 def jacobian(exprs, variables) -> sp.Matrix:
@@ -178,20 +178,65 @@ def jacobian(exprs, variables) -> sp.Matrix:
         if not isinstance(s, sp.Symbol) or by_name.setdefault(sp.Symbol(s.name), s) != s:
             return sp.Matrix(exprs).jacobian(sp.Matrix(variables))  # two symbols of one name
     V = [_se.Symbol(v.name) for v in variables]
+    names = {s.name: s for s in by_name.values()}
+    memo: dict = {}
     rows = []
     for e in exprs:
         E = _se.sympify(e)
-        rows.append([sp.sympify(E.diff(v)).xreplace(by_name) for v in V])
+        rows.append([_from_se(E.diff(v), names, memo) for v in V])
     return sp.Matrix(rows)
+
+
+def _from_se(E, by_name: dict, memo: dict):
+    """The SymPy expression of the SymEngine expression ``E``, its symbols
+    taken from ``by_name`` (SymPy's constructors: the canonical form that
+    ``sympify`` would give, without a second pass to put the assumptions
+    back)."""
+    r = memo.get(E)
+    if r is not None:
+        return r
+    if E.is_Symbol:
+        r = by_name[E.name]
+    elif E.is_Integer:
+        r = sp.Integer(int(E))
+    elif E.is_Rational:
+        r = sp.Rational(int(E.p), int(E.q))
+    elif E.is_Add:
+        r = sp.Add(*[_from_se(a, by_name, memo) for a in E.args])
+    elif E.is_Mul:
+        r = sp.Mul(*[_from_se(a, by_name, memo) for a in E.args])
+    elif E.is_Pow:
+        r = sp.Pow(_from_se(E.args[0], by_name, memo), _from_se(E.args[1], by_name, memo))
+    elif E.is_Function and type(E).__name__ in _SE_NAMES:
+        r = _SE_NAMES[type(E).__name__](*[_from_se(a, by_name, memo) for a in E.args])
+    else:
+        r = sp.sympify(E).xreplace({sp.Symbol(n): s for n, s in by_name.items()})
+    memo[E] = r
+    return r
+
+
+_SE_NAMES = {f.__name__: f for f in (sp.sin, sp.cos, sp.tan, sp.exp, sp.log)}
+
+
+def expand(expr):
+    """``sympy.expand(expr)`` for a polynomial in symbols and elementary
+    functions, expanded by SymEngine when it can be (the by-name matching
+    of :func:`diff_t`): the same expression, e.g. the double-pendulum
+    crane's third-round constraints (1,800 terms) in 0.5 s instead of 1.8 s."""
+    expr = sp.sympify(expr)
+    if expr.is_Atom or _symengine() is None or not _se_safe(expr):
+        return sp.expand(expr)
+    by_name = {s.name: s for s in expr.free_symbols}
+    return _from_se(_se.expand(_se.sympify(expr)), by_name, {})
 
 
 def tidy(expr):
     """Expand and use ``sin^2 = 1 - cos^2``: a cheap canonical form that
     cancels the Pythagorean terms of rotations (``simplify`` costs seconds
     to minutes on the rotary crane)."""
-    e = sp.expand(expr)
+    e = expand(expr)
     pyth = {p: 1 - sp.cos(p.base.args[0]) ** 2 for p in e.atoms(sp.Pow) if p.exp == 2 and isinstance(p.base, sp.sin)}
-    return sp.expand(e.xreplace(pyth)) if pyth else e
+    return expand(e.xreplace(pyth)) if pyth else e
 
 
 def trig_normal(expr):

@@ -309,3 +309,36 @@ def test_the_worker_gets_one_case_at_a_time_and_the_rest_are_run_here(tmp_path, 
                 builder.beyond(case, html.Section("x"), beyond)
     assert ran[:2] == [("here", shortest.name), ("worker", longest.name)]
     assert sorted(name for _, name in ran) == sorted(c.name for c in beyond.CASES)  # each case once
+
+
+def test_a_figure_laid_out_once_is_drawn_once_and_gives_the_same_png(tmp_path, monkeypatch):
+    """``plotting.tight_layout``: savefig draws the figure once (not a
+    second, non-rendering pass for the placeholder layout engine that
+    ``Figure.tight_layout`` leaves), and the PNG is the same byte for byte."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    from servodae.report.plotting import tight_layout
+
+    draws = []
+    original = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: (draws.append(1), original(self, renderer))[1])
+    out = {}
+    for how in ("matplotlib", "servodae"):
+        fig, axes = plt.subplots(2, 2, figsize=(6, 4))
+        for k, ax in enumerate(axes.flat):
+            ax.semilogy(np.arange(1, 50), np.arange(1, 50) ** (k + 1.0), label=f"k = {k}")
+            ax.set_xlabel("dt [s]")
+            ax.set_ylabel("relative max error")
+            ax.legend()
+        fig.suptitle("one figure, two layouts")
+        fig.tight_layout() if how == "matplotlib" else tight_layout(fig)
+        draws.clear()
+        fig.savefig(tmp_path / f"{how}.png", dpi=80)
+        plt.close(fig)
+        out[how] = len(draws)
+    assert out["servodae"] == 1 and out["matplotlib"] >= 1
+    assert (tmp_path / "matplotlib.png").read_bytes() == (tmp_path / "servodae.png").read_bytes()

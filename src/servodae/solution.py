@@ -299,7 +299,7 @@ class Solution:
         panel per control."""
         from matplotlib.figure import Figure
 
-        from .report.plotting import NUM_STYLE, REF_STYLE, axis_label
+        from .report.plotting import NUM_STYLE, REF_STYLE, axis_label, tight_layout
 
         controls = [s.name for s in self.problem.u if s.name in self]
         if not controls:
@@ -319,7 +319,7 @@ class Solution:
             ax.grid(True, alpha=0.3)
         if ref is not None:
             axes[0].legend(fontsize=7, frameon=False)
-        fig.tight_layout(pad=0.4)
+        tight_layout(fig, pad=0.4)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi)
         return base64.b64encode(buf.getvalue()).decode("ascii")

@@ -123,6 +123,8 @@ def _plot(path: Path, t_ref, ref: dict, num: dict | None, names: Sequence[str], 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .plotting import tight_layout
+
     cols = min(len(names), 3)
     rows = (len(names) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(3.8 * cols, 2.6 * rows + 0.6), squeeze=False)
@@ -139,7 +141,7 @@ def _plot(path: Path, t_ref, ref: dict, num: dict | None, names: Sequence[str], 
     for k in range(len(names), rows * cols):
         axes[k // cols][k % cols].set_visible(False)
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
+    tight_layout(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plotting import _pyplot, _save
+from .plotting import _pyplot, _save, tight_layout
 
 __all__ = ["plot_sweep", "grid_axes"]
 
@@ -93,5 +93,5 @@ def plot_sweep(ds, path, title: str | None = None):
     nfail = int((~ok).sum())
     head = title or f"{ds.attrs.get('model', '')}: {ds.attrs.get('method', '')}, dt = {ds.attrs.get('dt', 0):g} s"
     fig.suptitle(f"{head}; {int(ok.sum())} cases solved" + (f", {nfail} failed" if nfail else ""), fontsize=10)
-    fig.tight_layout()
+    tight_layout(fig)
     return _save(fig, path)

@@ -342,3 +342,34 @@ def test_a_figure_laid_out_once_is_drawn_once_and_gives_the_same_png(tmp_path, m
         out[how] = len(draws)
     assert out["servodae"] == 1 and out["matplotlib"] >= 1
     assert (tmp_path / "matplotlib.png").read_bytes() == (tmp_path / "servodae.png").read_bytes()
+
+
+@pytest.mark.parametrize("nrows", [1, 2, 3])
+def test_one_layout_pass_below_a_band_places_the_panels_where_two_do(nrows):
+    """``plotting._below`` (one tight-layout pass, then the top lowered by
+    the band with the gaps kept in inches) against matplotlib's
+    ``tight_layout(rect=...)`` (two passes) on comparison-like panels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from servodae.report.plotting import _below
+
+    pars = []
+    for how in ("rect", "below"):
+        fig, axes = plt.subplots(nrows, 3, figsize=(10.8, 2.55 * nrows + 0.7), squeeze=False)
+        for k, ax in enumerate(axes.flat):
+            ax.plot(np.linspace(0, 20, 201), (k + 1) * 10.0 ** k * np.sin(np.linspace(0, 20, 201)))
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(f"q{k} [N m]")
+        head = 0.62 / fig.get_figheight()
+        fig.suptitle("title", x=0.01, ha="left")
+        if how == "rect":
+            fig.tight_layout(rect=(0, 0, 1, 1 - head))
+        else:
+            _below(fig, head, nrows)
+        sp_ = fig.subplotpars
+        pars.append(np.array([sp_.left, sp_.right, sp_.bottom, sp_.top, sp_.wspace, sp_.hspace if nrows > 1 else 0.0]))
+        plt.close(fig)
+    np.testing.assert_allclose(pars[1], pars[0], atol=2e-3)

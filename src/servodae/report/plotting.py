@@ -64,6 +64,25 @@ def tight_layout(fig, **kw) -> None:
     fig.set_layout_engine(None)
 
 
+def _below(fig, head: float, nrows: int) -> None:
+    """:func:`tight_layout` of the panels below a band of height ``head``
+    (a figure fraction) at the top, for the title and the legend.
+
+    ``tight_layout(rect=...)`` does this with two layout passes, the second
+    for the rectangle; here one pass fits the panels to the figure and the
+    top edge is lowered by ``head``, keeping every margin and the gaps
+    between rows in inches (the space their tick labels and axis labels
+    need).  Half the layout time of a comparison figure."""
+    tight_layout(fig)
+    sp = fig.subplotpars
+    top, bottom, hspace = sp.top, sp.bottom, sp.hspace
+    height = (top - bottom) / (nrows + (nrows - 1) * hspace)  # of one row of panels
+    gap = hspace * height
+    new_top = top - head
+    new_height = (new_top - bottom - (nrows - 1) * gap) / nrows
+    fig.subplots_adjust(top=new_top, hspace=gap / new_height if nrows > 1 else hspace)
+
+
 def _save(fig, path, dpi: int = 110) -> Path:
     plt = _pyplot()
     path = Path(path)
@@ -168,7 +187,7 @@ def plot_comparison(
     if title:
         fig.suptitle(title, x=0.01, y=1 - 0.06 / height, ha="left", va="top", fontsize=10)
     fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, 1 - (0.32 if title else 0.02) / height), ncol=2, frameon=False, fontsize=9)
-    tight_layout(fig, rect=(0, 0, 1, 1 - head))
+    _below(fig, head, nrows)
     return _save(fig, path)
 
 

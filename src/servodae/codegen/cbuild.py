@@ -40,11 +40,14 @@ CC_LOCK = threading.Lock()
 #: rotary, flat index-1 form (13a)-(13d)       27 k   0.18 / 0.46 / 0.64 s  0.87 / 0.77 / 0.67 us
 #: ========================================  ======  ====================  ===================
 #:
-#: Above 30 kB the optimized call is no faster (the kernels are not where
-#: those forms' time goes), while the compiler costs seconds of a fresh
-#: ``servodae reproduce``; the kernels that loops and sweeps run hot (the
-#: index-3 forms of the cranes, 6-10 kB) stay at -O2.
-C_OPT_LIMIT = 30_000
+#: One ``_newton_p`` call is as fast at -O0 for the forms above 30 kB, but
+#: the cached ``servodae reproduce``, whose convergence studies run those
+#: forms (Radau's residual and Jacobians too), was faster with them at -O2
+#: (alternating runs: 13.45, 11.17, 10.79 s against 14.05, 14.10, 11.14 s
+#: at a 30 kB limit).  A fresh ``reproduce`` has room for their 4-5 s of
+#: compilation, the cached one does not: only the double pendulum's exact
+#: form, where -O2 would cost a minute, is compiled at -O0.
+C_OPT_LIMIT = 200_000
 
 #: ``-ffp-contract=off``: no fused multiply-adds (gcc contracts by default on
 #: targets that have them, e.g. aarch64; LLVM, under Numba, does not), so

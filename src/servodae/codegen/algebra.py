@@ -37,6 +37,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
+from ..symbolic.jets import _SE_FUNCTIONS as _SE_SYMPY_FUNCTIONS
 from ..symbolic.jets import _se_safe, _symengine, jacobian
 
 __all__ = ["Algebra", "SymPyAlgebra", "SymEngineAlgebra", "algebra_for", "NoC"]
@@ -323,6 +324,9 @@ class SymEngineAlgebra(Algebra):
     def __init__(self, se):
         self.se = se
         self.zero = se.Integer(0)
+        # SymEngine names the common subexpressions x0, x1, ...; printed as
+        # _c0, _c1, ... (renamed while printing: renaming the trees would
+        # reorder their sums and products, and the arithmetic with them)
         self._names: dict[str, str] = {}
 
     def symbol(self, name: str):
@@ -347,11 +351,8 @@ class SymEngineAlgebra(Algebra):
         if not exprs:
             return [], []
         reps, red = self.se.cse(list(exprs))
-        names = {}
-        for k, (s, _) in enumerate(reps):
-            names[s.name] = f"_c{k}"
-        self._names = names
-        return [(names[s.name], e) for s, e in reps], list(red)
+        self._names = {s.name: f"_c{k}" for k, (s, _) in enumerate(reps)}
+        return [(self._names[s.name], e) for s, e in reps], list(red)
 
     def python(self, e):
         return _SEPrinter(self.se, False, self._names).doprint(e)
@@ -361,7 +362,6 @@ class SymEngineAlgebra(Algebra):
 
 
 _SE_NODES = (sp.Add, sp.Mul, sp.Pow, sp.Symbol, sp.Integer, sp.Rational, sp.Float, sp.NumberSymbol)
-_SE_SYMPY_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.exp, sp.log)
 assert {f.__name__ for f in _SE_SYMPY_FUNCTIONS} == set(_SE_FUNCTIONS)
 
 

@@ -53,7 +53,7 @@ import sympy as sp
 from ..errors import ModelError
 from ..problems import ServoProblem
 from ..symbolic import DAE, Equation, derivative, tidy
-from ..symbolic.jets import expand
+from ..symbolic.jets import expand, trig_normal
 from ..symbolic.store import stored
 from .extension import _tilde, extend, pivot_columns, roles as _roles, sample_point
 from .minimal import minimal_form, minimal_index5_form, minimal_split
@@ -262,7 +262,7 @@ def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:
     """
     if det.is_number:
         return h
-    h, det = _sin_normal(h), _sin_normal(det)
+    h, det = trig_normal(h, lower=sp.cos), trig_normal(det, lower=sp.cos)  # cos^k through sin
     try:
         _, dfac = sp.factor_list(det)
         coeff, hfac = sp.factor_list(h)
@@ -271,20 +271,6 @@ def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:
     spurious = {expand(f) for f, _ in dfac} | {expand(-f) for f, _ in dfac}
     kept = [f**k for f, k in hfac if expand(f) not in spurious]
     return expand(coeff * sp.Mul(*kept)) if kept else h
-
-
-def _sin_normal(e: sp.Expr) -> sp.Expr:
-    """``cos(x)^k -> cos(x)^(k mod 2) (1 - sin(x)^2)^(k div 2)``, expanded: a
-    normal form of polynomials in sines and cosines, so that factors match."""
-
-    def is_cos_power(x):
-        return x.is_Pow and isinstance(x.base, sp.cos) and x.exp.is_Integer and x.exp >= 2
-
-    def lower(x):
-        arg, k = x.base.args[0], int(x.exp)
-        return sp.cos(arg) ** (k % 2) * (1 - sp.sin(arg) ** 2) ** (k // 2)
-
-    return expand(expand(e).replace(is_cos_power, lower))
 
 
 def _pivot_columns(A: np.ndarray) -> list[int]:

@@ -215,7 +215,7 @@ def _from_se(E, by_name: dict, memo: dict):
     return r
 
 
-_SE_NAMES = {f.__name__: f for f in (sp.sin, sp.cos, sp.tan, sp.exp, sp.log)}
+_SE_NAMES = {f.__name__: f for f in _SE_FUNCTIONS}
 
 
 def expand(expr):
@@ -239,23 +239,25 @@ def tidy(expr):
     return expand(e.xreplace(pyth)) if pyth else e
 
 
-def trig_normal(expr):
-    """``expr`` expanded with every ``sin(x)^k`` (``k >= 2``) written as
+def trig_normal(expr, lower=sp.sin):
+    """``expr`` expanded with every ``lower(x)^k`` (``k >= 2``) written
+    through the other of sine and cosine, e.g. ``sin(x)^k`` as
     ``sin(x)^(k mod 2) (1 - cos(x)^2)^(k div 2)``: a polynomial in sines and
-    cosines has one such form (at most linear in each sine), so that
+    cosines has one such form (at most linear in each ``lower(x)``), so that
     ``cancel`` on it finds the common factors that ``simplify``'s
     trigonometric search would (the rotary crane's projection blocks:
-    0.03 s against 1.7 s, the same entries)."""
+    0.03 s against 1.7 s, the same entries), and factors compare equal."""
+    other = sp.cos if lower is sp.sin else sp.sin
 
-    def is_sin_power(x):
-        return x.is_Pow and isinstance(x.base, sp.sin) and x.exp.is_Integer and x.exp >= 2
+    def is_power(x):
+        return x.is_Pow and isinstance(x.base, lower) and x.exp.is_Integer and x.exp >= 2
 
-    def lower(x):
+    def rewrite(x):
         arg, k = x.base.args[0], int(x.exp)
-        return sp.sin(arg) ** (k % 2) * (1 - sp.cos(arg) ** 2) ** (k // 2)
+        return lower(arg) ** (k % 2) * (1 - other(arg) ** 2) ** (k // 2)
 
-    e = sp.expand(expr)
-    return sp.expand(e.replace(is_sin_power, lower)) if e.has(sp.sin) else e
+    e = expand(expr)
+    return expand(e.replace(is_power, rewrite)) if e.has(lower) else e
 
 
 def trig_cancel(expr):

@@ -239,3 +239,95 @@ def test_directory_check_before_the_swap_keeps_the_old_one(tmp_path):
             (tmp / "index.html").write_text("new")
     assert (out / "index.html").read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+# -- issue 22: rewritten errors end with the user's file; writing through links ------------
+def test_rewritten_error_names_one_file_and_keeps_its_kind(tmp_path, monkeypatch):
+    """An error about the temporary is rewritten to name the target, with no
+    trailing " -> None" of a cleared second file name (issue 22, item 15)."""
+    import tempfile
+
+    def refuse(*args, dir=None, prefix="", suffix="", **kw):
+        raise PermissionError(13, "Permission denied", os.path.join(dir, f"{prefix}abcdefgh{suffix}"), os.path.join(dir, "other"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(PermissionError) as err:
+        write_text(tmp_path / "out.csv", "x")
+    text = str(err.value)
+    assert "None" not in text and text.endswith(f"'{tmp_path / 'out.csv'}'"), text
+    assert err.value.filename2 is None and err.value.errno == 13
+
+
+def test_error_inside_the_block_has_no_trailing_none(tmp_path):
+    target = tmp_path / "plot.png"
+    with pytest.raises(OSError) as err:
+        with atomic_path(target):
+            (target / "inside").mkdir(parents=True)
+    assert "-> None" not in str(err.value), str(err.value)
+
+
+def test_a_symbolic_link_is_written_through_and_kept(tmp_path, umask_022):
+    """The file a link points to is replaced whole; the link stays a link (issue 22, item 8)."""
+    data = tmp_path / "data"
+    data.mkdir()
+    real = data / "result.csv"
+    real.write_text("old\n")
+    link = tmp_path / "result.csv"
+    link.symlink_to(real)
+    chain = tmp_path / "latest.csv"
+    chain.symlink_to(link)  # a link to a link
+    with atomic_path(chain) as tmp:
+        assert tmp.parent == data  # the temporary beside the real file: one rename on one file system
+        tmp.write_text("new\n")
+        assert real.read_text() == "old\n"
+    assert chain.is_symlink() and link.is_symlink() and os.readlink(link) == str(real)
+    assert real.read_text() == "new\n" and _mode(real) == 0o644
+    assert sorted(p.name for p in data.iterdir()) == ["result.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "latest.csv", "result.csv"]
+    write_csv(link, {"t": [0.0]})
+    assert link.is_symlink() and real.read_text() == "t\n0\n"
+
+
+def test_a_failed_write_through_a_link_changes_nothing(tmp_path):
+    real = tmp_path / "real.txt"
+    real.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(real)
+    with pytest.raises(ValueError):
+        with atomic_path(link) as tmp:
+            tmp.write_text("half")
+            raise ValueError
+    assert link.is_symlink() and real.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.txt", "real.txt"]
+
+
+def test_dangling_and_looping_links(tmp_path):
+    link = tmp_path / "new.txt"
+    link.symlink_to(tmp_path / "made.txt")
+    write_text(link, "x")  # as open(link, "w"): the file the link names is created
+    assert link.is_symlink() and (tmp_path / "made.txt").read_text() == "x"
+    lost = tmp_path / "lost.txt"
+    lost.symlink_to(tmp_path / "nowhere" / "f.txt")
+    with pytest.raises(FileNotFoundError) as err:
+        write_text(lost, "x")
+    assert err.value.filename == str(lost) and "nowhere" in str(err.value) and TEMP_MARK not in str(err.value)
+    assert not (tmp_path / "nowhere").exists()  # no folder made at the end of a link
+    loop = tmp_path / "loop.txt"
+    loop.symlink_to(loop)
+    with pytest.raises(OSError) as err:
+        write_text(loop, "x")
+    assert err.value.filename == str(loop) and "itself" in str(err.value)
+    assert loop.is_symlink()
+
+
+def test_a_directory_link_is_swapped_through(tmp_path):
+    real = tmp_path / "reports" / "r1"
+    real.mkdir(parents=True)
+    (real / "index.html").write_text("old")
+    link = tmp_path / "report"
+    link.symlink_to(real)
+    with atomic_directory(link) as tmp:
+        assert tmp.parent == real.parent
+        (tmp / "index.html").write_text("new")
+    assert link.is_symlink() and (real / "index.html").read_text() == "new"
+    assert sorted(p.name for p in real.parent.iterdir()) == ["r1"]

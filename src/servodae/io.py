@@ -15,6 +15,12 @@ target's suffix comes last because some writers choose the format by it
 (Pillow's GIF, ffmpeg).  Finished files get the mode of a normally created
 file (``0o666`` less the umask), not the ``0o600`` of :func:`tempfile.mkstemp`.
 
+A target that is a symbolic link is written through: the file the link
+points to is replaced atomically (its temporary in that file's directory)
+and the link stays, as ``open(path, "w")`` would leave it; a link to a
+missing file creates that file when its folder exists.  Errors name the
+path the caller gave.
+
 A process killed with SIGKILL cannot remove its temporaries; the next write
 into the same directory does (:func:`remove_stale_temporaries`: those whose
 process is gone).  Errors name the target, never the temporary.
@@ -90,20 +96,40 @@ def atomic_path(path) -> Iterator[Path]:
     """
     path = Path(path)
     with _naming(path):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        remove_stale_temporaries(path.parent)
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=_prefix(path.stem), suffix=f".tmp{path.suffix}")
+        target = _through_links(path)
+        if target == path:
+            path.parent.mkdir(parents=True, exist_ok=True)
+    with _naming(path, target.parent):
+        remove_stale_temporaries(target.parent)
+        fd, name = tempfile.mkstemp(dir=target.parent, prefix=_prefix(target.stem), suffix=f".tmp{target.suffix}")
     os.close(fd)
     tmp = Path(name)
     try:
-        with _naming(path):
+        with _naming(path, target.parent):
             yield tmp
             os.chmod(tmp, 0o666 & ~_umask())
-            os.replace(tmp, path)
+            os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _through_links(path: Path) -> Path:
+    """The file a symbolic link ``path`` points to (through every link of a
+    chain), else ``path``: a rename onto the link would replace the link,
+    leaving the file the user named unchanged."""
+    if not path.is_symlink():
+        return path
+    try:
+        return Path(os.path.realpath(path, strict=True))
+    except FileNotFoundError:  # a dangling link: create the file it names
+        target = Path(os.path.realpath(path))
+        if not target.parent.is_dir():
+            raise FileNotFoundError(errno.ENOENT, f"{os.strerror(errno.ENOENT)} (the symbolic link points into the missing folder {target.parent})", str(path)) from None
+        return target
+    except OSError as e:  # a loop of links
+        raise OSError(e.errno, f"{e.strerror or 'cannot resolve'} (a symbolic link that points to itself)", str(path)) from None
 
 
 def _prefix(name: str) -> str:
@@ -111,17 +137,21 @@ def _prefix(name: str) -> str:
 
 
 @contextlib.contextmanager
-def _naming(path: Path):
+def _naming(path: Path, folder: Path | None = None):
     """Make an :class:`OSError` about a temporary name ``path`` instead: the
-    user never heard of the temporary."""
+    user never heard of the temporary (``folder``: where the temporary is,
+    when ``path`` is a symbolic link to a file elsewhere)."""
     try:
         yield
     except OSError as e:
-        if any(isinstance(f, str) and TEMP_MARK in os.path.basename(f) for f in (e.filename, e.filename2)):
-            if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
-                e.strerror = f"{e.strerror} (cannot write in {path.parent})"
-            e.filename, e.filename2 = str(path), None
-        raise
+        if not any(isinstance(f, str) and TEMP_MARK in os.path.basename(f) for f in (e.filename, e.filename2)):
+            raise
+        strerror = e.strerror or type(e).__name__
+        if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            strerror = f"{strerror} (cannot write in {folder or path.parent})"
+        # a new error, not the old one renamed: OSError keeps a second file
+        # name once set, and prints a cleared one as " -> None"
+        raise OSError(e.errno, strerror, str(path)).with_traceback(e.__traceback__) from None
 
 
 @contextlib.contextmanager
@@ -142,8 +172,9 @@ def atomic_directory(path, check=None) -> Iterator[Path]:
         ``check(path)`` is called on an existing ``path`` just before it is
         replaced (the block may have run for minutes): raise to keep it.
     """
-    path = Path(path)
-    with _naming(path):
+    given = Path(path)
+    with _naming(given):
+        path = _through_links(given)
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(path.parent)
         tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=_prefix(path.name), suffix=".tmp"))

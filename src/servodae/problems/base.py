@@ -222,7 +222,10 @@ class ProblemBase:
         "_internal_solutions",  # the internal-dynamics reference on the grids asked for (a few)
     )
     #: Caches of the symbolic model alone; shared by copies.
-    _MODEL_CACHES: tuple[str, ...] = ("_inverse_map_fns",)  # lambdified phi, Dphi, d/dt(Dphi) mu'
+    _MODEL_CACHES: tuple[str, ...] = (
+        "_inverse_map_fns",  # lambdified phi, Dphi, d/dt(Dphi) mu'
+        "_output_fn",  # lambdified outputs in coordinates and parameters (output_values)
+    )
 
     #: One line on what the model is (printed by the command line).
     description: str = ""
@@ -243,6 +246,143 @@ class ProblemBase:
     def a(self) -> int:
         """Number of controls = number of servo constraints."""
         return len(self.u)
+
+    # -- the vocabulary of both forms ------------------------------------------------
+    # As sympy.physics.mechanics' methods share ``mass_matrix`` and ``forcing``,
+    # both problem forms answer the same names, so that the report, the plots,
+    # the forward simulation and the solutions never ask which form they hold:
+    #
+    #   name                 CraneProblem (2a)-(2c)       ServoProblem (1a)-(1b)
+    #   coordinates          q = (p, x)                   mu
+    #   driven_coordinates   p                            mu
+    #   controls             u                            u
+    #   multipliers          lambda                       ()
+    #   mass_matrix          M (n x n)                    M (f x f)
+    #   forcing              f + [B1^T; 0] u              f + B^T u
+    #   input_matrix         B1 (a x (n - a))             B (a x f)
+    #   constraints          g (m x 1)                    (0 x 1)
+    #   outputs              x                            s(mu)
+    #   output_names         names of x                   names of s (s1, s2, ... for expressions)
+    #   mass_blocks          M1, M2                       M
+    #   redundant_form       the crane itself             the crane it came from, or None
+    #
+    # The subclasses define the kind-specific entries; what follows from them
+    # (velocities, units, output values, the mass check) is defined here once.
+
+    #: Coordinate map ``(mu, phi)`` to minimal coordinates (15), or ``None``
+    #: (a :class:`ServoProblem` is in minimal coordinates already).
+    minimal = None
+
+    @property
+    def coordinates(self) -> tuple[sp.Symbol, ...]:
+        """All generalized coordinates: ``q = (p, x)`` of a crane, ``mu`` of a
+        servo problem."""
+        raise NotImplementedError
+
+    @property
+    def driven_coordinates(self) -> tuple[sp.Symbol, ...]:
+        """The coordinates the controls act on through :attr:`input_matrix`:
+        ``p`` of a crane (2a), every ``mu`` of a servo problem (1a)."""
+        raise NotImplementedError
+
+    @property
+    def controls(self) -> tuple[sp.Symbol, ...]:
+        """Control names ``u``, length a."""
+        return self.u
+
+    @property
+    def multipliers(self) -> tuple[sp.Symbol, ...]:
+        """Lagrange multipliers of the holonomic constraints (empty without
+        constraints)."""
+        return ()
+
+    @property
+    def velocities(self) -> tuple[sp.Symbol, ...]:
+        """``derivative(s)`` of every coordinate, in the order of :attr:`coordinates`."""
+        return tuple(derivative(s) for s in self.coordinates)
+
+    @property
+    def mass_matrix(self) -> sp.Matrix:
+        r"""Mass matrix in :attr:`coordinates`:
+
+        .. math:: M \ddot c = \text{forcing} - G^T \lambda
+        """
+        raise NotImplementedError
+
+    @property
+    def forcing(self) -> sp.Matrix:
+        r"""Right-hand side of the equations of motion without the constraint
+        forces, the controls included: ``f + B^T u`` in :attr:`coordinates`."""
+        raise NotImplementedError
+
+    @property
+    def input_matrix(self) -> sp.Matrix:
+        """``B``, shape (a, len(driven_coordinates)): ``B^T u`` are the
+        generalized forces of the controls on :attr:`driven_coordinates`."""
+        raise NotImplementedError
+
+    @property
+    def constraints(self) -> sp.Matrix:
+        """Holonomic constraints ``g = 0``, shape (len(multipliers), 1)."""
+        return sp.zeros(0, 1)
+
+    @property
+    def outputs(self) -> sp.Matrix:
+        """The prescribed quantities as functions of :attr:`coordinates`,
+        shape (a, 1): the servo constraints read ``outputs = gamma(t)``."""
+        raise NotImplementedError
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """Names of :attr:`outputs`, length a: a coordinate's own name, else
+        ``s1, s2, ...`` by position."""
+        return tuple(e.name if isinstance(e, sp.Symbol) else f"s{i + 1}" for i, e in enumerate(self.outputs))
+
+    @property
+    def redundant_form(self):
+        """The crane form (2a)-(2c) of the problem: a crane itself, the crane a
+        servo problem was derived from, or ``None``."""
+        return None
+
+    def to_minimal(self):
+        """The problem in minimal coordinates (1a)-(1b)."""
+        raise NotImplementedError
+
+    def _mass_blocks(self) -> tuple[tuple[str, sp.Matrix], ...]:
+        """``(label, block)`` of the mass matrix that must be positive
+        definite, as the messages name them."""
+        return (("M", self.mass_matrix),)
+
+    @property
+    def units(self) -> dict[str, str]:
+        """Units of the problem's quantities by name
+        (:func:`servodae.report.presentation.units`: the presentation's, else
+        inferred from the equations)."""
+        from ..report.presentation import units
+
+        return units(self)
+
+    def output_values(self, values: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """The outputs evaluated on coordinate values.
+
+        Parameters
+        ----------
+        values : Solution or mapping of str -> ndarray, shape (T,)
+            Every coordinate by name.
+
+        Returns
+        -------
+        dict of str -> ndarray, shape (T,)
+            By :attr:`output_names`.
+        """
+        fn = self.cache("_output_fn", self._output_function)
+        args = [np.asarray(values[s.name], dtype=float) for s in self.coordinates]
+        out = fn(*args, *self.param_values())
+        shape = np.broadcast(*args).shape if args else ()
+        return {n: np.broadcast_to(np.asarray(v, dtype=float), shape).copy() for n, v in zip(self.output_names, out)}
+
+    def _output_function(self):
+        return sp.lambdify([*self.coordinates, *self.param_symbols], list(self.outputs), modules="numpy")
 
     @cached_property
     def gamma_jet(self) -> list[sp.Matrix]:
@@ -363,4 +503,49 @@ class ProblemBase:
             )
 
     def _check_physical(self) -> None:
-        """Check the parameters after :meth:`with_params` (none by default)."""
+        """The mass matrix is positive definite at the start: every block of
+        :meth:`_mass_blocks` at the initial guess (coordinates it does not
+        give at 1.0).  Called by the constructors and by :meth:`with_params`.
+
+        Raises
+        ------
+        ParameterError
+            Naming the block, its smallest eigenvalue, the coordinate it acts
+            on and the parameters in it, or the parameter in a denominator
+            that is zero.
+        """
+        start = {s: self.initial_guess.get(s, 1.0) for s in self.coordinates}
+        rng = np.random.default_rng(0)
+        for label, blk in self._mass_blocks():
+            used = sorted({s.name for s in blk.free_symbols if s in self.params})
+            vals = ", ".join(f"{k} = {self.params[symbol(k)]:g}" for k in used)
+            # a coordinate the guess does not give is not known at the start:
+            # the block is refused only if it is not positive definite at 1.0
+            # nor at three random values of those coordinates
+            unknown = sorted((blk.free_symbols & set(self.coordinates)) - set(self.initial_guess), key=lambda s: s.name)
+            points = [start] + [{**start, **{s: float(rng.uniform(0.3, 1.3)) for s in unknown}} for _ in range(3 if unknown else 0)]
+            worst = None
+            for pt in points:
+                entries = blk.subs({**pt, **self.params}).evalf()
+                if any(not e.is_finite or not e.is_real for e in entries):
+                    raise ParameterError(
+                        f"mass matrix {label} of {self.name!r} is not finite at the initial guess ({vals}): a parameter "
+                        "in a denominator is zero (e.g. a winch radius r = 0); give it a nonzero value"
+                    )
+                A = np.array(entries, dtype=float)
+                ev, vec = np.linalg.eigh((A + A.T) / 2)
+                if ev[0] > 0:
+                    break
+                worst = worst or (float(ev[0]), vec[:, 0])
+            else:
+                ev0, v0 = worst
+                along = self._block_coordinates(label)[int(np.argmax(np.abs(v0)))]  # moved most by the deficient direction
+                raise ParameterError(
+                    f"mass matrix {label} of {self.name!r} is not positive definite at the initial guess "
+                    f"(eigenvalue {ev0:.3g}, along {along.name}): masses and inertias must be positive; "
+                    f"give positive values ({vals})"
+                )
+
+    def _block_coordinates(self, label: str) -> tuple[sp.Symbol, ...]:
+        """The coordinates of the rows of the mass block ``label``."""
+        return self.coordinates

@@ -411,9 +411,50 @@ class CraneProblem(ProblemBase):
         """``G2 = d g / d x``."""
         return self.G[:, len(self.p) :]
 
+    # -- the vocabulary of ProblemBase ---------------------------------------------------
     @property
-    def velocities(self) -> tuple[sp.Symbol, ...]:
-        return tuple(derivative(s) for s in self.q)
+    def coordinates(self) -> tuple[sp.Symbol, ...]:
+        """``q = (p, x)``."""
+        return self.q
+
+    @property
+    def driven_coordinates(self) -> tuple[sp.Symbol, ...]:
+        """The crane coordinates ``p``."""
+        return self.p
+
+    @property
+    def multipliers(self) -> tuple[sp.Symbol, ...]:
+        """``lambda``, one per holonomic constraint."""
+        return self.lam
+
+    @property
+    def mass_matrix(self) -> sp.Matrix:
+        """``M`` of (2a), block diagonal ``diag(M1, M2)``."""
+        return self._M
+
+    @property
+    def forcing(self) -> sp.Matrix:
+        """``f + [B1^T; 0] u`` of (2a): the load is not driven."""
+        return self._f + sp.Matrix.vstack(self.B1.T, sp.zeros(len(self.x), self.a)) * sp.Matrix(self.u)
+
+    @property
+    def input_matrix(self) -> sp.Matrix:
+        """``B1`` of (2a), shape (a, n - a)."""
+        return self.B1
+
+    @property
+    def constraints(self) -> sp.Matrix:
+        """``g`` of (2b)."""
+        return self.g
+
+    @property
+    def outputs(self) -> sp.Matrix:
+        """The load coordinates ``x`` of (2c)."""
+        return sp.Matrix(self.x)
+
+    @property
+    def redundant_form(self) -> CraneProblem:
+        return self
 
     @property
     def time_dependent(self) -> tuple[sp.Symbol, ...]:
@@ -495,30 +536,11 @@ class CraneProblem(ProblemBase):
                         f"(residual {np.max(np.abs(val)):.3g} at a random point); check the map (15)"
                     )
 
-    def _check_physical(self) -> None:
-        pt = {s: self.initial_guess.get(s, 1.0) for s in self.q}
-        pt.update(self.params)
-        bad = {s.name: v for s, v in self.initial_guess.items() if not np.isfinite(v)}
-        if bad:
-            raise ParameterError(f"initial_guess {bad} is not finite; give finite values near the start of the motion")
-        for label, blk in (("M1", self.M1), ("M2", self.M2)):
-            entries = blk.subs(pt).evalf()
-            if any(not e.is_finite or not e.is_real for e in entries):
-                used = sorted({s.name for s in blk.free_symbols if s in self.params})
-                vals = ", ".join(f"{k} = {self.params[symbol(k)]:g}" for k in used)
-                raise ParameterError(
-                    f"mass matrix {label} is not finite at the initial guess ({vals}): a parameter in a "
-                    "denominator is zero (e.g. a winch radius r = 0); give it a nonzero value"
-                )
-            A = np.array(entries, dtype=float)
-            ev = np.linalg.eigvalsh((A + A.T) / 2)
-            if ev.min() <= 0:
-                used = sorted({s.name for s in blk.free_symbols if s in self.params})
-                vals = ", ".join(f"{k} = {self.params[symbol(k)]:g}" for k in used)
-                raise ParameterError(
-                    f"mass matrix {label} is not positive definite at the initial guess (eigenvalue {ev.min():.3g}); "
-                    f"masses and inertias must be positive ({vals})"
-                )
+    def _mass_blocks(self):
+        return (("M1", self.M1), ("M2", self.M2))
+
+    def _block_coordinates(self, label: str) -> tuple[sp.Symbol, ...]:
+        return self.p if label == "M1" else self.x
 
     # -- conversions -------------------------------------------------------------
     def to_minimal(self) -> ServoProblem:

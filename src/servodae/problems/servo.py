@@ -10,7 +10,6 @@ from typing import TYPE_CHECKING
 import sympy as sp
 
 from ..errors import DimensionError, ModelError
-from ..symbolic import derivative
 from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
 from .lagrange import _input_matrix, lagrange_equations
 
@@ -90,6 +89,7 @@ class ServoProblem(ProblemBase):
         self.reference = reference
         self.initial_guess = _initial_guess(initial_guess)
         self.crane = crane
+        self._check_physical()
         self._check_reference()
 
     @classmethod
@@ -117,9 +117,45 @@ class ServoProblem(ProblemBase):
         """Output Jacobian ``S = Ds`` (Sect. 2)."""
         return self.s.jacobian(sp.Matrix(self.mu))
 
+    # -- the vocabulary of ProblemBase ---------------------------------------------------
     @property
-    def velocities(self) -> tuple[sp.Symbol, ...]:
-        return tuple(derivative(s) for s in self.mu)
+    def coordinates(self) -> tuple[sp.Symbol, ...]:
+        """The minimal coordinates ``mu``."""
+        return self.mu
+
+    @property
+    def driven_coordinates(self) -> tuple[sp.Symbol, ...]:
+        """Every ``mu``: ``B^T u`` acts on all of them (1a)."""
+        return self.mu
+
+    @property
+    def mass_matrix(self) -> sp.Matrix:
+        """``M(mu)`` of (1a)."""
+        return self.M
+
+    @property
+    def forcing(self) -> sp.Matrix:
+        """``f + B^T u`` of (1a)."""
+        return self.f + self.B.T * sp.Matrix(self.u)
+
+    @property
+    def input_matrix(self) -> sp.Matrix:
+        """``B`` of (1a), shape (a, f)."""
+        return self.B
+
+    @property
+    def outputs(self) -> sp.Matrix:
+        """``s(mu)`` of (1b)."""
+        return self.s
+
+    @property
+    def redundant_form(self) -> CraneProblem | None:
+        """The crane this problem was derived from (:meth:`CraneProblem.to_minimal`), or ``None``."""
+        return self.crane
+
+    def to_minimal(self) -> ServoProblem:
+        """The problem itself: its coordinates are minimal."""
+        return self
 
     @property
     def time_dependent(self) -> tuple[sp.Symbol, ...]:

@@ -1,16 +1,16 @@
 """Figures of servodae solutions.
 
 * :func:`plot_comparison` -- numerical solution (NUM, markers) against the
-  flat reference (REF, line) for every control and crane coordinate, as in
+  flat reference (REF, line) for every control and driven coordinate, as in
   Figs. 3, 4, 7 and 8 of the seed paper;
-* :func:`plot_snapshots` -- the crane at a few instants (Figs. 5 and 9);
+* :func:`plot_snapshots` -- the model at a few instants (Figs. 5 and 9);
 * :func:`animate` -- the same drawing as a GIF (Pillow) or MP4 (ffmpeg);
 * :func:`plot_convergence` -- error versus step size on log-log axes.
 
 What a crane looks like is the model's business: the drawings come from its
 ``presentation`` (:mod:`servodae.report.presentation`; the catalogue models
 define theirs in :mod:`servodae.models`), and a model without one is drawn
-as its load path and load.  Units of axis labels come from there too.
+as the path of its outputs (a crane's load).  Units of axis labels come from there too.
 
 Every file is written atomically (:func:`servodae.io.atomic_path`), so an
 interrupted run leaves either the old file or the new one.  Matplotlib runs
@@ -103,15 +103,16 @@ def axis_label(crane, name: str, table: Mapping[str, str] | None = None) -> str:
     return f"{name} [{u}]" if u else name
 
 
-def comparison_panels(crane, available: Sequence[str]) -> list[list[str]]:
-    """Rows of panels for a NUM/REF figure: the controls, then the crane
-    coordinates, then minimal coordinates that are not crane coordinates
-    (``phi`` of the planar crane, ``theta1, theta2`` of the rotary crane)."""
+def comparison_panels(problem, available: Sequence[str]) -> list[list[str]]:
+    """Rows of panels for a NUM/REF figure: the controls, then the driven
+    coordinates (a crane's ``p``, a servo problem's ``mu``), then minimal
+    coordinates that are not among them (``phi`` of the planar crane,
+    ``theta1, theta2`` of the rotary crane)."""
     avail = set(available)
-    rows = [[s.name for s in crane.u if s.name in avail], [s.name for s in crane.p if s.name in avail]]
-    if getattr(crane, "minimal", None) is not None:
-        p_names = {s.name for s in crane.p}
-        rows.append([s.name for s in crane.minimal[0] if s.name in avail and s.name not in p_names])
+    driven = [s.name for s in problem.driven_coordinates]
+    rows = [[s.name for s in problem.controls if s.name in avail], [n for n in driven if n in avail]]
+    if problem.minimal is not None:
+        rows.append([s.name for s in problem.minimal[0] if s.name in avail and s.name not in driven])
     return [r for r in rows if r]
 
 
@@ -134,12 +135,12 @@ def plot_comparison(
     num, ref : Solution or mapping of str -> ndarray
         Both must have ``"t"``; ``ref`` is usually the flat reference on a
         fine grid so that it draws as a smooth curve.
-    crane : CraneProblem
+    crane : CraneProblem or ServoProblem
         For the axis labels and the default panels.
     path : path-like
         Output file (PNG, SVG or PDF by its suffix).
     names : list of lists of str, optional
-        Panel rows; default :func:`comparison_panels` (controls, then crane
+        Panel rows; default :func:`comparison_panels` (controls, then driven
         coordinates, then extra minimal coordinates).
     """
     plt = _pyplot()

@@ -118,7 +118,10 @@ class LoadScene(Scene):
 
     def __init__(self, ax, problem, values):
         super().__init__(ax, problem, values)
-        self.load_names = [s.name for s in problem.x]
+        self.load_names = list(problem.output_names)
+        missing = [n for n in self.load_names if n not in self.values]
+        if missing:  # outputs that are functions of the coordinates, s(mu)
+            self.values.update({n: v for n, v in problem.output_values(self.values).items() if n in missing})
         pts = [self.values[n] for n in self.load_names]
         if self.three_d:
             ax.text2D(0.98, 0.02, self.NOTE, transform=ax.transAxes, ha="right", fontsize=7, color="0.4")
@@ -237,7 +240,7 @@ def scene_for(problem) -> type[Scene]:
     pres = presentation_of(problem)
     if pres is not None and pres.scene is not None:
         return pres.scene
-    return LoadScene3D if len(problem.x) == 3 else LoadScene
+    return LoadScene3D if len(problem.output_names) == 3 else LoadScene
 
 
 # -- units ------------------------------------------------------------------------------
@@ -250,12 +253,9 @@ def inferred_units(problem) -> dict[str, str]:
     control that acts only on angles, or is named as a moment in the paper's
     notation (``M_...``, ``T_...``), is a torque (N m), any other a force (N).
     """
-    if hasattr(problem, "mu"):  # a ServoProblem in minimal coordinates
-        driven, B, coords = list(problem.mu), problem.B, list(problem.mu)
-    else:
-        driven, B, coords = list(problem.p), problem.B1, [*problem.p, *problem.x]
-    exprs = [getattr(problem, k, None) for k in ("M", "f", "g", "s")]
-    minimal = getattr(problem, "minimal", None)
+    driven, B, coords = list(problem.driven_coordinates), problem.input_matrix, list(problem.coordinates)
+    exprs = [problem.mass_matrix, problem.forcing, problem.constraints, problem.outputs]
+    minimal = problem.minimal
     if minimal is not None:
         coords += [s for s in minimal[0] if s not in coords]
         exprs.append(minimal[1])
@@ -275,6 +275,8 @@ def inferred_units(problem) -> dict[str, str]:
 def units(problem) -> dict[str, str]:
     """Units of the problem's quantities by name: the presentation's, then
     :func:`inferred_units` for the rest."""
+    if getattr(problem, "planned", False):  # a plan keeps the table (servodae.plan: no equations)
+        return dict(problem.units)
     out = inferred_units(problem)
     pres = presentation_of(problem)
     if pres is not None:

@@ -452,3 +452,100 @@ def test_a_model_file_may_return_a_servo_problem(tmp_path):
     assert (tmp_path / "c.csv").read_text().startswith("t,x1,x2,x3,F")
     res = run("analyze", model, "--forms", "minimal")
     assert res.returncode == 0 and "minimal extension in 3 round(s)" in res.stdout and "(index 3)" in res.stdout
+
+
+# -- inputs are never outputs; what a model file does while it loads (issue 22) -------------
+def _model_file(tmp_path, name="mm.py", head=""):
+    model = tmp_path / name
+    model.write_text(head + USER_MODEL)
+    return model
+
+
+@pytest.mark.parametrize("option", ["--out", "--plot"])
+def test_an_output_that_is_the_model_file_is_refused(tmp_path, option):
+    """``servodae solve mm.py --out mm.py`` used to replace the model by the CSV (item 8)."""
+    model = _model_file(tmp_path)
+    before = model.read_bytes()
+    link = tmp_path / "link.py"
+    link.symlink_to(model)
+    hard = tmp_path / "hard.png"
+    os.link(model, hard)
+    for target in (model, tmp_path / "." / "mm.py", link, hard):
+        res = run_here("solve", str(model), "--method", "flat", "--dt", "0.5", option, str(target))
+        assert_user_error(res, option, "model file", "another file name")
+        assert model.read_bytes() == before and link.is_symlink()
+    res = run_here("solve", str(link), "--method", "flat", "--dt", "0.5", option, str(model))  # the model given by its link
+    assert_user_error(res, "model file")
+    assert model.read_bytes() == before
+
+
+@pytest.mark.parametrize("command", [("sweep", "--param", "m=1:2:2", "--out"), ("animate", "--out")])
+def test_other_commands_refuse_to_write_their_model(tmp_path, command):
+    model = _model_file(tmp_path)
+    before = model.read_bytes()
+    *head, option = command
+    assert_user_error(run_here(head[0], str(model), *head[1:], option, str(model)), "model file")
+    assert model.read_bytes() == before
+
+
+def test_an_output_that_the_model_file_reads_is_refused(tmp_path):
+    """A module the model imports, a data file it loads: inputs too."""
+    (tmp_path / "helper.py").write_text("MASS = 50\n")
+    (tmp_path / "samples.csv").write_text("1,2\n")
+    head = "import helper\nwith open(__file__.replace('mm.py', 'samples.csv')) as fh:\n    SAMPLES = fh.read()\n"
+    model = _model_file(tmp_path, head=head)
+    for name in ("helper.py", "samples.csv"):
+        before = (tmp_path / name).read_bytes()
+        res = run_here("solve", str(model), "--method", "flat", "--dt", "0.5", "--out", str(tmp_path / name))
+        assert_user_error(res, "--out", name, "reads", "another file name")
+        assert (tmp_path / name).read_bytes() == before
+    out = tmp_path / "result.csv"  # a file the model does not read is written as before
+    assert run_here("solve", str(model), "--method", "flat", "--dt", "0.5", "--out", str(out)).returncode == 0
+    assert out.read_text().startswith("t,")
+
+
+def test_solving_through_a_symbolic_link_writes_the_file_it_names(tmp_path):
+    real = tmp_path / "results" / "flat.csv"
+    real.parent.mkdir()
+    real.write_text("old\n")
+    link = tmp_path / "flat.csv"
+    link.symlink_to(real)
+    res = run_here("solve", "planar", "--method", "flat", "--dt", "0.5", "--out", str(link))
+    assert res.returncode == 0, res.stderr
+    assert link.is_symlink() and real.read_text().startswith("t,s,l,x,z")
+
+
+@pytest.mark.parametrize(
+    "head, words",
+    [
+        ("import sys\nsys.exit(3)\n", ("sys.exit(3)", "line 2", "must not exit")),
+        ("raise SystemExit\n", ("sys.exit()", "line 1")),
+    ],
+)
+def test_a_model_file_that_exits_gives_one_line(tmp_path, head, words):
+    """sys.exit in a model file used to end the command silently, with its code (item 10)."""
+    model = _model_file(tmp_path, head=head)
+    out = tmp_path / "never.csv"
+    assert_user_error(run("solve", str(model), "--method", "flat", "--out", str(out)), *words)
+    assert not out.exists()
+
+
+def test_problem_that_exits_gives_one_line(tmp_path):
+    model = tmp_path / "ex.py"
+    model.write_text("import sys\n\ndef problem():\n    sys.exit('bye')\n")
+    assert_user_error(run("solve", str(model), "--method", "flat"), "problem()", "sys.exit('bye')", "line 4")
+
+
+def test_what_a_model_file_prints_stays_off_the_csv(tmp_path):
+    """``--out -``: stdout carries the CSV alone; the model's prints (print,
+    and writes to file descriptor 1) go to stderr (item 10)."""
+    head = "import os\nprint('hello from the model')\nos.write(1, b'raw bytes\\n')\n"
+    model = _model_file(tmp_path, head=head)
+    text = model.read_text().replace("def problem():\n", "def problem():\n    print('inside problem()')\n", 1)
+    model.write_text(text)
+    res = run("solve", str(model), "--method", "flat", "--dt", "0.5", "--out", "-")
+    assert res.returncode == 0, res.stderr
+    rows = list(csv.reader(io.StringIO(res.stdout)))
+    assert rows[0][:3] == ["t", "s", "l"] and len(rows) == 1 + 9 and all(len(r) == len(rows[0]) for r in rows)
+    for said in ("hello from the model", "raw bytes", "inside problem()"):
+        assert said in res.stderr and said not in res.stdout

@@ -248,33 +248,144 @@ def _load_file(path: Path):
     sys.modules[name] = module
     folder = str(path.resolve().parent)
     sys.path.insert(0, folder)
-    try:
-        exec(code, module.__dict__)
-    except ServoDAEError as e:
-        raise UserError(f"model file {path}, {_line_in(e, path)}{_one_line(e)}") from None
-    except Exception as e:
-        raise UserError(f"model file {path} failed to load, {_line_in(e, path)}{type(e).__name__}: {_one_line(e)}") from None
-    finally:
-        with contextlib.suppress(ValueError):
-            sys.path.remove(folder)
-    fn = module.__dict__.get("problem")
-    if not callable(fn):
-        raise UserError(
-            f"model file {path} defines no function problem(); add 'def problem(): return CraneProblem.from_energies(...)' "
-            "(see examples/user_crane.py)"
-        )
-    try:
-        crane = fn()
-    except ServoDAEError as e:
-        raise UserError(f"problem() in {path}, {_line_in(e, path)}{_one_line(e)}") from None
-    except Exception as e:
-        raise UserError(f"problem() in {path} failed, {_line_in(e, path)}{type(e).__name__}: {_one_line(e)}") from None
+    with _reads_of_the_model(path), _stdout_to_stderr():
+        try:
+            exec(code, module.__dict__)
+        except ServoDAEError as e:
+            raise UserError(f"model file {path}, {_line_in(e, path)}{_one_line(e)}") from None
+        except SystemExit as e:
+            raise UserError(f"model file {path}, {_line_in(e, path)}{_exit_call(e)} while it was loaded; a model file defines problem() and must not exit") from None
+        except Exception as e:
+            raise UserError(f"model file {path} failed to load, {_line_in(e, path)}{type(e).__name__}: {_one_line(e)}") from None
+        finally:
+            with contextlib.suppress(ValueError):
+                sys.path.remove(folder)
+        fn = module.__dict__.get("problem")
+        if not callable(fn):
+            raise UserError(
+                f"model file {path} defines no function problem(); add 'def problem(): return CraneProblem.from_energies(...)' "
+                "(see examples/user_crane.py)"
+            )
+        try:
+            crane = fn()
+        except ServoDAEError as e:
+            raise UserError(f"problem() in {path}, {_line_in(e, path)}{_one_line(e)}") from None
+        except SystemExit as e:
+            raise UserError(f"problem() in {path}, {_line_in(e, path)}{_exit_call(e)}; problem() must return a servodae.CraneProblem or ServoProblem, not exit") from None
+        except Exception as e:
+            raise UserError(f"problem() in {path} failed, {_line_in(e, path)}{type(e).__name__}: {_one_line(e)}") from None
     if not isinstance(crane, (CraneProblem, ServoProblem)):
         raise UserError(
             f"problem() in {path} returned {type(crane).__name__}, not a servodae.CraneProblem or ServoProblem; "
             "build it with servodae.CraneProblem.from_energies(...) or servodae.ServoProblem.from_energies(...)"
         )
     return crane
+
+
+def _exit_call(e: SystemExit) -> str:
+    """``calls sys.exit(3)``: how the model file ended the process."""
+    code = "" if e.code is None else repr(e.code)
+    return f"calls sys.exit({code})"
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """What a model file prints while it is loaded goes to stderr: stdout
+    carries the command's own output alone (the CSV of ``--out -``).  Both
+    ``print`` and writes to file descriptor 1 (C code, subprocesses) are
+    redirected."""
+    with contextlib.suppress(OSError, ValueError):
+        sys.stdout.flush()
+    try:
+        out, err = sys.stdout.fileno(), sys.stderr.fileno()
+        saved = os.dup(out)
+    except (AttributeError, OSError, ValueError):  # not a real file (e.g. a StringIO): print alone
+        out = saved = None
+    if saved is not None:
+        os.dup2(err, out)
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        if saved is not None:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.flush()
+            os.dup2(saved, out)
+            os.close(saved)
+
+
+# -- inputs are never outputs ------------------------------------------------------------
+#: The output options of the running command, ``(option, path)``, checked
+#: against every file the model file reads (:func:`_reads_of_the_model`).
+_outputs: list[tuple[str, str]] = []
+#: Files opened for reading while a model file is loaded (``None``: not recording).
+_reads: list | None = None
+_audit_hook_added = False
+
+
+def _audit(event: str, args) -> None:
+    if event != "open" or _reads is None:
+        return
+    path, mode, flags = (tuple(args) + (None, None, None))[:3]
+    if isinstance(path, int):  # an open file descriptor, no name
+        return
+    if isinstance(mode, str):
+        reading = "r" in mode or "+" in mode
+    else:
+        reading = isinstance(flags, int) and (flags & os.O_ACCMODE) != os.O_WRONLY
+    if reading:
+        _reads.append(path)
+
+
+def _output_paths(args) -> list[tuple[str, str]]:
+    return [(opt, p) for opt, p in (("--out", getattr(args, "out", None)), ("--plot", getattr(args, "plot", None))) if p and p != "-"]
+
+
+def _same_file(a, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+@contextlib.contextmanager
+def _reads_of_the_model(path: Path):
+    """Record the files a model file reads while it is loaded (the modules it
+    imports, the data of a sampled path) and refuse an output that would
+    replace one of them."""
+    global _reads, _audit_hook_added
+    existing = [(option, out) for option, out in _outputs if os.path.exists(out)]
+    if not existing:  # a new file is nobody's input
+        yield
+        return
+    if not _audit_hook_added:  # audit hooks cannot be removed: one for the process, idle unless recording
+        sys.addaudithook(_audit)
+        _audit_hook_added = True
+    _reads = []
+    try:
+        yield
+    finally:
+        read, _reads = _reads, None
+    for f in dict.fromkeys(os.fsdecode(f) for f in read):
+        for option, out in existing:
+            if _same_file(f, out):
+                raise UserError(
+                    f"{option} {out} is {f}, which the model file {path} reads (a module it imports or data it loads); "
+                    "writing it would replace an input: give another file name"
+                )
+
+
+def _check_not_an_input(args) -> None:
+    """Refuse, before any work, an output that is the model file itself
+    (``servodae solve mm.py --out mm.py`` would replace the model)."""
+    model = getattr(args, "model", None)
+    if not model or not _outputs or not os.path.isfile(model):
+        return
+    if not (model.endswith(".py") or os.sep in model or "/" in model) and model in _catalogue():
+        return  # a catalogue name that is also a file here: the catalogue model is used
+    for option, out in _outputs:
+        if _same_file(model, out):
+            raise UserError(f"{option} {out} is the model file {model}; writing it would replace the model: give another file name")
 
 
 def _model_from_args(args):
@@ -318,14 +429,21 @@ def _check_output(path: str | None, option: str, suffixes: Sequence[str] | None 
     if path == "-":
         if suffixes is None:
             return
-        raise UserError(f"{option} -: a plot cannot go to stdout; give a file name ending in {', '.join(suffixes[:-1])} or {suffixes[-1]}")
+        what = "a plot" if option == "--plot" else "this output"
+        raise UserError(f"{option} -: {what} cannot go to stdout; give a file name ending in {_either(suffixes)}")
     p = Path(path)
     if p.is_dir():
         raise UserError(f"{option} {path} is a directory; give a file name")
     if suffixes is not None and p.suffix.lower() not in suffixes:
-        raise UserError(f"{option} {path}: unsupported file type; use a name ending in {', '.join(suffixes)}")
+        raise UserError(f"{option} {path}: unsupported file type; use a name ending in {_either(suffixes)}")
     _check_parent(path, option)
     remove_stale_temporaries(p.parent)
+
+
+def _either(words: Sequence[str]) -> str:
+    """``.png`` / ``.png or .svg`` / ``.png, .svg or .pdf``."""
+    words = list(words)
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
 
 
 def _check_parent(path: str, option: str) -> None:
@@ -974,7 +1092,10 @@ def _for_cli(message: str, args) -> str:
 def _run(args) -> int:
     from ..errors import ServoDAEError
 
+    global _outputs
     try:
+        _outputs = _output_paths(args)
+        _check_not_an_input(args)
         return int(args.func(args) or 0)
     except _Terminated as e:
         print(f"{PROG}: terminated ({signal.Signals(e.signum).name}); no output files were changed", file=sys.stderr)
@@ -993,6 +1114,8 @@ def _run(args) -> int:
     except (UserError, ServoDAEError, ValueError, KeyError, SyntaxError, OSError) as e:
         print(f"{PROG} {args.command}: error: {_for_cli(_one_line(e), args)}", file=sys.stderr)
         return EXIT_USAGE
+    finally:
+        _outputs = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:

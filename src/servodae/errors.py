@@ -22,6 +22,7 @@ __all__ = [
     "ConvergenceError",
     "SplitError",
     "Status",
+    "MESSAGES",
 ]
 
 
@@ -70,10 +71,18 @@ class Status(enum.IntEnum):
     step, ``info[2]``: the equation with the largest residual, ``info[3]``:
     the failed condition; ``finfo[0]``: the residual norm).
 
-    The loops of :mod:`servodae.codegen.loops` write these numbers;
-    :func:`servodae.integrators.base.check_status` decodes them, in one
-    place, into the exceptions above (as scipy's ``MESSAGES`` table and
-    diffrax's ``RESULTS`` do).
+    The one table of the codes: the C loops get them as ``#define
+    STATUS_<NAME>`` lines generated from it and the Numba loops as module
+    constants read from it (:mod:`servodae.codegen.runtime`,
+    :mod:`servodae.codegen.loops`).  Each member has one message in
+    :data:`MESSAGES`, filled in by :meth:`message` in one place,
+    :func:`servodae.integrators.base.check_status` (as scipy's ``MESSAGES``
+    table and diffrax's ``RESULTS`` do).
+
+    Examples
+    --------
+    >>> Status.SINGULAR.message(what="BDF2 on (25)", t=1.5, equation="(25b)[z]")
+    'BDF2 on (25): singular Newton matrix at t = 1.5 s (largest residual in (25b)[z]); Assumption 1 may fail there (check with servodae analyze), or reduce dt'
     """
 
     SUCCESS = 0
@@ -82,16 +91,38 @@ class Status(enum.IntEnum):
     SINGULAR = 3
     NONFINITE = 4
 
-    @property
-    def message(self) -> str:
-        return MESSAGES[self]
+    def message(self, **fields) -> str:
+        """The message of this status, ``what: ...``, with ``fields`` filled
+        in: ``what`` (the method and the form), ``t`` (s), ``equation`` (the
+        worst residual row), ``residual`` (its norm), ``condition`` and
+        ``remedy`` (of a failed admissibility condition)."""
+        text = MESSAGES[self].format(**fields)
+        return f"{fields['what']}: {text}" if "what" in fields else text
 
 
-#: One message per status; the decoder adds the time, the equation and the remedy.
+#: One message per status: what happened, where, and what to do.
 MESSAGES = {
     Status.SUCCESS: "success",
-    Status.NEWTON_FAILED: "Newton's method did not converge",
-    Status.CONDITION_FAILED: "an admissibility condition (a rope length, a cable force) is not positive",
-    Status.SINGULAR: "singular Newton matrix",
-    Status.NONFINITE: "the Newton iterate became non-finite",
+    Status.NEWTON_FAILED: (
+        "Newton's method did not converge at t = {t:.6g} s (residual {residual:.3g}, largest in {equation}); "
+        "reduce dt or check the trajectory's feasibility"
+    ),
+    Status.CONDITION_FAILED: "{condition} is not positive at t = {t:.6g} s; {remedy}",
+    Status.SINGULAR: (
+        "singular Newton matrix at t = {t:.6g} s (largest residual in {equation}); "
+        "Assumption 1 may fail there (check with servodae analyze), or reduce dt"
+    ),
+    Status.NONFINITE: (
+        "the Newton iterate became non-finite at t = {t:.6g} s (in {equation}, e.g. a division by a rope length l = 0); "
+        "reduce dt or check the trajectory's feasibility"
+    ),
 }
+
+#: The message of :attr:`Status.CONDITION_FAILED` after a step of a
+#: time-stepping method on a form of index > 1: the method cannot tell an
+#: infeasible path from a Newton jump to the mirror branch, and the exact
+#: solution is known to keep the condition (the caller checked it).
+MIRROR_BRANCH = (
+    "{what}: Newton's method jumped to the mirror branch at t = {t:.6g} s ({condition} became negative, "
+    "while the exact solution keeps it positive); reduce dt"
+)

@@ -11,6 +11,9 @@ and scipy's ``test_ivp`` run every method:
   its exact solution; the orders declared for positions, velocities and the
   index-3 variable are fitted over four step sizes;
 * algebraic methods: a block-triangular nonlinear system solved exactly.
+
+The measurement is a function (:func:`check_declared_orders`) so that an
+integrator registered elsewhere (``test_registered.py``) passes the same one.
 """
 
 from __future__ import annotations
@@ -44,9 +47,9 @@ def exact(t):
     return dict(x=X, y=Y, xd=Xd, yd=Yd, xdd=Xdd, ydd=Ydd, lam=L)
 
 
-@pytest.fixture(scope="module")
-def pendulum():
-    """x'' = -lambda x + F1(t), y'' = -lambda y - g + F2(t), x^2 + y^2 = 1 (index 3)."""
+def forced_pendulum(g: float = 9.81) -> Formulation:
+    """x'' = -lambda x + F1(t), y'' = -lambda y - g + F2(t), x^2 + y^2 = 1
+    (index 3), the forcing manufactured for g = 9.81."""
     eqs = [
         Equation("(p1)", derivative(x, 2) + lam * x - F1, "x"),
         Equation("(p2)", derivative(y, 2) + lam * y + grav - F2, "y"),
@@ -58,7 +61,12 @@ def pendulum():
         e = exact(np.asarray(t, dtype=float))
         return np.stack([e["xdd"] + e["lam"] * e["x"], e["ydd"] + e["lam"] * e["y"] + 9.81], axis=1)
 
-    return Formulation.from_dae(dae, params={"g_pc": 9.81}, jets=jets)
+    return Formulation.from_dae(dae, params={"g_pc": g}, jets=jets)
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return forced_pendulum()
 
 
 def _slope(dts, errs) -> float:
@@ -75,24 +83,59 @@ def test_registry_is_covered():
         assert set(get_integrator(k).orders) == {"positions", "velocities", "index3"}, k
 
 
-@pytest.mark.parametrize("key", STEPPING)
-def test_declared_orders_on_a_forced_pendulum(pendulum, key):
-    integ = get_integrator(key)
+def _start(t):
+    e0 = exact(t[:1])
+    return np.array([e0["x"][0], e0["y"][0], e0["xd"][0], e0["yd"][0], e0["lam"][0]])
+
+
+def measured_orders(integ, pendulum) -> dict[str, float]:
+    """The orders of ``integ`` for positions, velocities and the index-3
+    variable, fitted over the step sizes for its declared orders."""
     errs = {"positions": [], "velocities": [], "index3": []}
     dts = DTS_INDEX3_ORDER5 if integ.orders["index3"] >= 5 else DTS
     for dt in dts:
         t = np.linspace(0.0, T_END, int(round(T_END / dt)) + 1)
-        e0 = exact(t[:1])
-        y0 = np.array([e0["x"][0], e0["y"][0], e0["xd"][0], e0["yd"][0], e0["lam"][0]])
-        Y, stats = integ.integrate(pendulum, t, y0)
+        Y, stats = integ.integrate(pendulum, t, _start(t))
         assert Y.shape == (t.size, 5) and stats.steps == t.size - 1
         e = exact(t)
         late = t >= LAYER
         errs["positions"].append(max(np.max(np.abs(Y[:, 0] - e["x"])), np.max(np.abs(Y[:, 1] - e["y"]))))
         errs["velocities"].append(max(np.max(np.abs(Y[:, 2] - e["xd"])), np.max(np.abs(Y[:, 3] - e["yd"]))))
         errs["index3"].append(np.max(np.abs(Y[late, 4] - e["lam"][late])))
+    return {what: _slope(dts, e) for what, e in errs.items()}
+
+
+def check_declared_orders(integ, pendulum) -> None:
+    """The contract: every declared order measured within 0.25."""
+    assert set(integ.orders) == {"positions", "velocities", "index3"}, integ
+    measured = measured_orders(integ, pendulum)
     for what, declared in integ.orders.items():
-        assert _slope(dts, errs[what]) == pytest.approx(declared, abs=0.25), (what, errs[what])
+        assert measured[what] == pytest.approx(declared, abs=0.25), (integ.name, what, measured)
+
+
+@pytest.mark.parametrize("key", STEPPING)
+def test_declared_orders_on_a_forced_pendulum(pendulum, key):
+    check_declared_orders(get_integrator(key), pendulum)
+
+
+@pytest.mark.parametrize("key", STEPPING)
+def test_parameters_are_arguments_of_the_call(pendulum, key):
+    """``integrate(..., par=)`` steps the same compiled formulation for
+    another parameter set: bit for bit what a formulation bound to those
+    values gives, and ``par=None`` is ``form.params``."""
+    integ = get_integrator(key)
+    t = np.linspace(0.0, 0.6, 25)
+    y0 = _start(t)
+    other = forced_pendulum(g=5.0)
+    assert other.kernels is pendulum.kernels  # one compiled formulation
+    Y_bound, _ = integ.integrate(other, t, y0)
+    Y_par, _ = integ.integrate(pendulum, t, y0, par=np.array([5.0]))
+    Y_default, _ = integ.integrate(pendulum, t, y0)
+    Y_own, _ = integ.integrate(pendulum, t, y0, par=pendulum.params)
+    assert np.array_equal(Y_par, Y_bound) and np.array_equal(Y_default, Y_own)
+    assert not np.array_equal(Y_par, Y_default)
+    with pytest.raises(ValueError, match=r"par has shape \(2,\), the formulation forced Cartesian pendulum takes 1 parameters"):
+        integ.integrate(pendulum, t, y0, par=np.array([5.0, 1.0]))
 
 
 @pytest.mark.parametrize("key", ALGEBRAIC)
@@ -103,10 +146,35 @@ def test_algebraic_methods_are_exact(key):
     dae = DAE("block-triangular test system", (), (u, w), eqs, 1, inputs=(s,))
     form = Formulation.from_dae(dae, jets=lambda t: np.sin(np.asarray(t, dtype=float))[:, None])
     t = np.linspace(0.0, 3.0, 61)
-    Y, _ = get_integrator(key).integrate(form, t, np.array([1.0, 0.0]))
+    Y, _ = get_integrator(key).solve(form, t, np.array([1.0, 0.0]))
     want = np.array([np.real(r[np.argmin(np.abs(np.imag(r)))]) for r in (np.roots([1, 0, 1, -(np.sin(ti) + 2)]) for ti in t)])
     assert np.max(np.abs(Y[:, 0] - want)) < 1e-12
     assert np.max(np.abs(Y[:, 1] - (want**2 + np.sin(t)))) < 1e-12
+
+
+@pytest.mark.parametrize("key", ALGEBRAIC)
+def test_algebraic_parameters_are_arguments_of_the_call(key):
+    """u^3 + u = a s + 2: ``solve(..., par=)`` equals the formulation bound to ``a``."""
+    u, s, a = symbol("u_bp"), symbol("s_bp"), symbol("a_bp")
+    dae = DAE("parametrized test system", (), (u,), [Equation("(a1)", u**3 + u - a * s - 2, "u")], 1, inputs=(s,), params=(a,))
+    jets = lambda t: np.sin(np.asarray(t, dtype=float))[:, None]  # noqa: E731
+    one, three = (Formulation.from_dae(dae, params={"a_bp": v}, jets=jets) for v in (1.0, 3.0))
+    t = np.linspace(0.0, 3.0, 31)
+    solver = get_integrator(key)
+    Y3, _ = solver.solve(three, t, np.array([1.0]))
+    assert np.array_equal(solver.solve(one, t, np.array([1.0]), par=np.array([3.0]))[0], Y3)
+    assert np.max(np.abs(Y3[:, 0] ** 3 + Y3[:, 0] - 3.0 * np.sin(t) - 2)) < 1e-12
+
+
+def test_the_two_kinds_have_their_own_base_and_call():
+    """``integrate`` means stepping from a consistent state; the algebraic
+    solve, from a Newton start, is ``solve`` on its own base."""
+    from servodae.integrators import AlgebraicSolver, Integrator
+
+    for k in STEPPING:
+        assert isinstance(get_integrator(k), Integrator) and not hasattr(get_integrator(k), "solve")
+    for k in ALGEBRAIC:
+        assert isinstance(get_integrator(k), AlgebraicSolver) and not isinstance(get_integrator(k), Integrator)
 
 
 def test_integrators_refuse_a_wrong_start(pendulum):
@@ -134,7 +202,7 @@ def test_block_solve_of_a_coupled_system_without_block_structure():
     form = Formulation.from_dae(dae, jets=jets)
     assert form.kernels.module.NBLK == 0
     t = np.linspace(0.0, 3.0, 61)
-    Y, _ = get_integrator("block").integrate(form, t, np.array([0.9, 2.1]))
+    Y, _ = get_integrator("block").solve(form, t, np.array([0.9, 2.1]))
     U, W = exact_uw(t)
     assert np.max(np.abs(Y[:, 0] - U)) < 1e-12 and np.max(np.abs(Y[:, 1] - W)) < 1e-12
 

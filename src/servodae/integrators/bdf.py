@@ -45,37 +45,37 @@ class BDF(Integrator):
         self.name = "backward Euler" if k == 1 else f"BDF{k}"
         self.orders = {"positions": k, "velocities": k, "index3": k}
 
-    def _bdf_steps(self, form, k, t, hist, stats, gam):
+    def _bdf_steps(self, form, k, t, hist, stats, gam, par):
         h = t[1] - t[0]
         n = t.size - 1
         Y = np.empty((n, form.n))
         info = np.zeros(4, dtype=np.int64)
         finfo = np.zeros(2)
         st = np.zeros(3, dtype=np.int64)
-        form.kernels.module.bdf_run(np.array(BDF_ALPHA[k]), h, hist, gam[1:], form.params, self.tol, self.maxit, Y, info, finfo, st)
+        form.kernels.module.bdf_run(np.array(BDF_ALPHA[k]), h, hist, gam[1:], par, self.tol, self.maxit, Y, info, finfo, st)
         stats.add(st, n)
         check_status(form, info, finfo, t[1:], f"{self.name} on {form.name}")
         return Y
 
-    def _integrate(self, form, t, y0, gam, stats):
+    def _integrate(self, form, t, y0, gam, par, stats):
         k = self.k
         if k == 1:
             # two rows of history: the loop then starts each step from the
             # extrapolation 2 y_n - y_{n-1} (one Newton iteration less)
-            return self._bdf_steps(form, 1, t, np.array([y0, y0]), stats, gam)
+            return self._bdf_steps(form, 1, t, np.array([y0, y0]), stats, gam, par)
         h = t[1] - t[0]
         span = t[-1] - t[0]
         h_sub = span * (h / span) ** (k / 3.0) if k > 3 else h
         m = int(min(max(math.ceil(h / h_sub - 1e-9), 1), 400))
         nstart = min(k - 1, t.size - 1)
         ts = t[0] + (h / m) * np.arange(nstart * m + 1)
-        Ys = radau_steps(self, form, ts, y0, stats, count_steps=False)  # start-up sub-steps
+        Ys = radau_steps(self, form, ts, y0, stats, count_steps=False, par=par)  # start-up sub-steps
         stats.steps += nstart
         start = [y0] + [Ys[m * (j + 1) - 1] for j in range(nstart)]
         if nstart == t.size - 1:
             return np.array(start[1:])
         hist = np.array(start[::-1])  # hist[0] = y_{k-1}
-        Yb = self._bdf_steps(form, k, t[nstart:], hist, stats, gam[nstart:])
+        Yb = self._bdf_steps(form, k, t[nstart:], hist, stats, gam[nstart:], par)
         return np.vstack([np.array(start[1:]), Yb])
 
 

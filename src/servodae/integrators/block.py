@@ -19,7 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .base import Integrator, RunStats, check_status
+from .base import AlgebraicSolver, check_status
 
 __all__ = ["BlockSolve"]
 
@@ -28,49 +28,44 @@ __all__ = ["BlockSolve"]
 PARALLEL_POINTS = 200_000
 
 
-class BlockSolve(Integrator):
+class BlockSolve(AlgebraicSolver):
     """Exact (to Newton's tolerance) pointwise solve of an algebraic DAE.
 
-    Unlike the stepping methods, ``y0`` is the Newton start at ``t[0]``, not a
-    consistent value: the solution at ``t[0]`` is computed too.  Newton's
-    tolerance 1e-10 is on the increments of a quadratically convergent
-    iteration, so the result is at round-off.
+    ``guess`` is the Newton start at ``t[0]``, not a consistent value: the
+    solution at ``t[0]`` is computed too.  Newton's tolerance 1e-10 is on the
+    increments of a quadratically convergent iteration, so the result is at
+    round-off.
     """
 
     name = "block solve"
-    kind = "algebraic"
-    orders: dict = {}  # exact: no discretization error
-    interpolation = "exact"
     tol = 1e-10
     maxit = 30
 
-    def integrate(self, form, t, y0, gam=None, what: str | None = None):
-        t = np.asarray(t, dtype=float)
-        y0 = np.asarray(y0, dtype=float)
-        if form.nq:
-            raise ValueError(f"{self.name} needs a purely algebraic DAE; {form.name} has differential variables")
-        if t.size > 1 and not np.all(np.diff(t) > 0):
-            raise ValueError(f"{self.name}: the time grid must be increasing (it is the continuation path)")
-        gam = form.jets(t) if gam is None else gam
+    def _solve(self, form, t, guess, gam, par, stats, what):
         Y = np.empty((t.size, form.n))
         info = np.zeros(4, dtype=np.int64)
         finfo = np.zeros(2)
         st = np.zeros(3, dtype=np.int64)
         mod = form.kernels.module
         if mod.NBLK:
-            self._blocks(form, t, gam, y0, Y, info, finfo, st)
+            self._blocks(form, t, gam, guess, Y, info, finfo, st, par)
         else:
-            mod.bdf_run(np.array([1.0, -1.0]), 1.0, y0[None, :], gam, form.params, 1e-12, self.maxit, Y, info, finfo, st)
-        stats = RunStats()
+            mod.bdf_run(np.array([1.0, -1.0]), 1.0, guess[None, :], gam, par, 1e-12, self.maxit, Y, info, finfo, st)
         stats.add(st, t.size)
-        check_status(form, info, finfo, t, what or f"{self.name} of {form.name}")
-        return Y, stats
+        check_status(form, info, finfo, t, what)
+        return Y
 
-    def _blocks(self, form, grid, gam, y0, Y, info, finfo, stats) -> None:
+    def integrate(self, form, t, y0, gam=None, par=None, what: str | None = None):
+        """The former name of :meth:`solve`, for the callers in
+        ``reference.py`` and ``studies/sweep.py`` until they call ``solve``."""
+        return self.solve(form, t, y0, gam, par, what)
+
+    def _blocks(self, form, grid, gam, y0, Y, info, finfo, stats, par=None) -> None:
         """``block_run`` along ``grid``; long grids in one chunk per core,
         each chunk started from the solution at its first time, continued
         there from ``grid[0]`` on a coarse path."""
-        mod, par, tol, maxit = form.kernels.module, form.params, self.tol, self.maxit
+        mod, tol, maxit = form.kernels.module, self.tol, self.maxit
+        par = form.params if par is None else par
         ncpu = min(os.cpu_count() or 1, 8)
         if grid.size < PARALLEL_POINTS or ncpu < 2:
             mod.block_run(grid, gam, par, y0, tol, maxit, Y, info, finfo, stats)

@@ -212,3 +212,54 @@ def test_position_level_without_closed_form_is_refused():
         sc.export(prob, "flat")
     ex = sc.export(prob, "minimal")
     assert ex.inverse is None and len(ex.equation_names) == len(ex.y_names)
+
+
+# -- issue 22 -------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def through_pi():
+    """A slewing maneuver through phi = pi at t = 10 s: from (-5, 1) to (-5, -1)."""
+    crane = servodae.models.rotary(start=(-5.0, 1.0, -5.0), end=(-5.0, -1.0, -5.0))
+    t = np.round(np.arange(0.0, 20.0 + 1e-9, 0.1), 12)
+    return crane, sc.export(crane, "flat"), t, servodae.flat_solution(crane, t)
+
+
+def test_inverse_is_continuous_through_phi_pi(through_pi):
+    """The exported inverse jumped by 2 pi between t = 10 and 10.1 s, where
+    phi passes pi (atan2's cut); it follows servodae's exact inverse (item 7)."""
+    crane, ex, t, ref = through_pi
+    assert ex.angle_names == ["phi"]
+    q = np.array([ex.inverse(g, ex.params)[0].full().ravel() for g in ex.jets(t)])
+    assert np.max(np.abs(np.diff(q[:, 0]))) < 0.01  # the bridge turns by 0.4 rad in 20 s
+    np.testing.assert_allclose(q[:, 0], ref["phi"], rtol=0, atol=1e-12)
+    assert ref["phi"][0] < np.pi < ref["phi"][-1]
+
+
+def test_inverse_near_takes_the_turn_of_its_branch_argument(through_pi):
+    crane, ex, t, ref = through_pi
+    g = ex.jets([10.1])[0]
+    for turns in (-2, 0, 1, 3):
+        q_ref = np.array([ref["phi"][101] + 2 * np.pi * turns + 2.5, 0.0, 0.0])  # within pi of that turn
+        q, _, _, u = (np.asarray(v.full()).ravel() for v in ex.inverse_near(g, ex.params, q_ref))
+        assert q[0] == pytest.approx(ref["phi"][101] + 2 * np.pi * turns, abs=1e-12)
+        assert q[1:] == pytest.approx([ref["s"][101], ref["l"][101]], abs=1e-12)
+        np.testing.assert_allclose(u, [ref["M_b"][101], ref["F_t"][101], ref["M_w"][101]], rtol=0, atol=1e-10 * 98.1)
+
+
+def test_inverse_along_the_path_equals_the_exact_inverse(through_pi):
+    crane, ex, t, ref = through_pi
+    q, qd, qdd, u = ex.along(t)
+    assert q.shape == (t.size, 3) and u.shape == (t.size, 3)
+    for i, n in enumerate(ex.coordinate_names):
+        np.testing.assert_allclose(q[:, i], ref[n], rtol=0, atol=1e-10 * (1 + np.max(np.abs(ref[n]))))
+    for i, n in enumerate(ex.control_names):
+        np.testing.assert_allclose(u[:, i], ref[n], rtol=0, atol=1e-9 * np.max(np.abs(ref[n])))
+    with pytest.raises(ValueError, match="increasing"):
+        ex.along([1.0, 0.5])
+
+
+def test_export_of_something_that_is_not_a_problem_is_a_clear_error():
+    """``export(None, "flat")`` was an AttributeError (item 10)."""
+    for bad, shown in ((None, "got None"), ("planar", "got str 'planar'")):
+        with pytest.raises(servodae.ModelError, match="needs a servodae.CraneProblem or ServoProblem") as err:
+            sc.export(bad, "flat")
+        assert shown in str(err.value) and "servodae.models.planar()" in str(err.value)

@@ -18,7 +18,11 @@ by CasADi's AD and code-generated):
   coordinates, their derivatives and the controls as closed-form functions
   of the t-jets of the reference, and ``conditions(gamma, par)``, the
   problem's admissibility conditions (positive when admissible, e.g. the
-  cable force ``lambda*l``).
+  cable force ``lambda*l``);
+* ``inverse_near(gamma, par, q_ref)``, the same with each angle on the turn
+  nearest ``q_ref`` (the previous value along a path, or a branch argument
+  of an optimal control problem), and :meth:`CasadiExport.along`, the
+  inverse along the reference, continuous in every angle.
 
 The SymPy expressions servodae derives are translated node by node into SX
 (no expression is retyped).  The exact inverse follows the block-triangular
@@ -27,7 +31,12 @@ the position level (13b) is solved in closed form by SymPy (polynomial
 equations, with ``cos(phi), sin(phi)`` of an angle as unknowns on the unit
 circle, recovered by ``atan2``), on the branch servodae's exact inverse
 follows from the problem's initial guess at ``t0``; the levels (13c), (13d)
-and (13a) are linear in their unknowns and solved in SX.
+and (13a) are linear in their unknowns and solved in SX.  An angle is
+``phi = c + atan2(sin(phi - c), cos(phi - c))`` about a centre ``c``: the
+angle at ``t0`` for ``inverse`` (continuous while the angle stays within pi
+of its start, e.g. through ``phi = pi`` on a slewing maneuver that starts
+near it), ``q_ref`` for ``inverse_near`` (continuous along any path sampled
+finely enough), never the cut of ``atan2`` at ``+-pi``.
 
 CasADi is an optional dependency (``pip install 'servodae[casadi]'``),
 imported when :func:`export` is called.
@@ -93,7 +102,13 @@ class CasadiExport:
         Flat problems and their purely algebraic form only:
         ``(gamma, par) -> (q, q_dot, q_ddot, u)``, the coordinates (``p`` of
         a crane, ``mu`` of a servo problem), their first and second
-        derivatives and the controls.
+        derivatives and the controls; an angle within pi of its value at
+        ``t0``.
+    inverse_near : casadi.Function or None
+        With :attr:`inverse`: ``(gamma, par, q_ref) -> (q, q_dot, q_ddot,
+        u)``, ``q_ref`` of shape ``(nq,)`` in the layout of ``q``: each
+        angle on the turn nearest its entry of ``q_ref`` (the other entries
+        are not used).
     conditions : casadi.Function or None
         With :attr:`inverse`: ``(gamma, par) -> c``, the problem's
         admissibility conditions (admissible where every ``c_i > 0``),
@@ -103,6 +118,9 @@ class CasadiExport:
         ``(gamma, gamma', ...)``, component-wise per order.
     coordinate_names, control_names, condition_names : list of str
         The outputs of :attr:`inverse` and :attr:`conditions`.
+    angle_names : list of str
+        The coordinates that are angles (recovered by ``atan2``): their
+        branch is chosen by :attr:`inverse_near`.
     params : ndarray
         The problem's parameter values in the layout of ``par``.
     """
@@ -118,9 +136,11 @@ class CasadiExport:
     params: np.ndarray
     inverse: Any = None
     conditions: Any = None
+    inverse_near: Any = None
     coordinate_names: list = field(default_factory=list)
     control_names: list = field(default_factory=list)
     condition_names: list = field(default_factory=list)
+    angle_names: list = field(default_factory=list)
 
     def jets(self, t) -> np.ndarray:
         """The problem's reference jets at times ``t`` in the layout of ``gamma``, shape (len(t), n_gamma)."""
@@ -128,6 +148,36 @@ class CasadiExport:
         if problem is None or problem.reference is None:
             raise ModelError(f"{self.dae.name} has no reference trajectory to take jets from")
         return problem.reference_jets(np.atleast_1d(np.asarray(t, dtype=float)), self.dae.gamma_order)
+
+    def along(self, t) -> tuple:
+        """The exact inverse along the reference at the times ``t``, each
+        angle continued from the previous time (from its value at ``t0``
+        before the first).
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Increasing times, fine enough that an angle turns by less than
+            pi from one to the next.
+
+        Returns
+        -------
+        q, q_dot, q_ddot, u : ndarray, shapes (N, nq), (N, nq), (N, nq), (N, nu)
+        """
+        if self.inverse_near is None:
+            raise ModelError(f"{self.dae.name} has no exact inverse to evaluate (only a purely algebraic form of a problem has one)")
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ValueError(f"t must be increasing finite times, got {np.array2string(t, threshold=6)}")
+        jets = self.jets(t)
+        outs = [[] for _ in range(4)]
+        q_ref = np.asarray(self.inverse(jets[0], self.params)[0].full()).ravel()
+        for g in jets:
+            vals = [np.asarray(v.full()).ravel() for v in self.inverse_near(g, self.params, q_ref)]
+            q_ref = vals[0]
+            for acc, v in zip(outs, vals):
+                acc.append(v)
+        return tuple(np.array(acc).reshape(t.size, -1) for acc in outs)
 
 
 # -- SymPy -> SX ---------------------------------------------------------------
@@ -257,7 +307,8 @@ def export(problem, form: str | DAE = "flat") -> CasadiExport:
     Raises
     ------
     ModelError
-        When the problem lacks what the form needs, or the position level of
+        When ``problem`` is not a problem (and ``form`` not a DAE), when the
+        problem lacks what the form needs, or the position level of
         the flat form has no closed-form solution, or is larger than
         :data:`CLOSED_FORM_OPS` (then use ``residual`` with a CasADi
         ``rootfinder``).
@@ -277,6 +328,14 @@ def export(problem, form: str | DAE = "flat") -> CasadiExport:
     if isinstance(form, DAE):
         dae = form
     else:
+        from .problems.base import ProblemBase
+
+        if not isinstance(problem, ProblemBase):
+            shown = "None" if problem is None else f"{type(problem).__name__} {problem!r:.40}"
+            raise ModelError(
+                f"casadi.export needs a servodae.CraneProblem or ServoProblem, got {shown}; pass the problem "
+                "(e.g. servodae.models.planar()), or a DAE as form"
+            )
         reduction = get_reduction(form)
         reduction.check(problem)
         dae = reduction.build(problem)
@@ -322,6 +381,9 @@ def _add_inverse(out: CasadiExport, ca, gam, par, values: dict) -> None:
     blocks = block_triangular(dae)
     if blocks is None:
         raise ModelError(f"{dae.name}: the equations have no block-triangular structure; the exact inverse is not exported")
+    coords = list(problem.mu) if isinstance(problem, ServoProblem) else list(problem.p)
+    q_ref = _sym_vector(ca, "q_ref", coords)
+    centres, angles = [], []  # q_ref entries -> their value at t0; the angles among the coordinates
     known = {s: values[s] for s in list(dae.input_symbols) + list(dae.param_symbols)}
     for rows, cols in blocks:
         unknowns = [dae.z[j] for j in cols]
@@ -335,11 +397,20 @@ def _add_inverse(out: CasadiExport, ca, gam, par, values: dict) -> None:
             w = ca.solve(A, -b)
             known.update({s: w[k] for k, s in enumerate(unknowns)})
         else:
-            sol = _closed_form(problem, dae, eqs, unknowns)
-            known.update(dict(zip(unknowns, to_sx(sol, known))))
+            for s, part in zip(unknowns, _closed_form(problem, dae, eqs, unknowns)):
+                if not isinstance(part, _Angle):
+                    known[s] = to_sx([part], known)[0]
+                    continue
+                C, S = to_sx([part.cos, part.sin], known)
+                if s in coords:  # the turn nearest q_ref; inverse: nearest the angle at t0
+                    c = q_ref[coords.index(s)]
+                    centres.append((coords.index(s), part.at_t0))
+                    angles.append(s)
+                else:
+                    c = part.at_t0
+                known[s] = c + ca.atan2(S * ca.cos(c) - C * ca.sin(c), C * ca.cos(c) + S * ca.sin(c))
     # the physical quantities: dummies stand for the derivatives (minimal extension)
     rel = {meaning: dummy for dummy, meaning in dae.dummies.items()}
-    coords = list(problem.mu) if isinstance(problem, ServoProblem) else list(problem.p)
 
     def value(s):
         s = rel.get(s, s)
@@ -352,7 +423,13 @@ def _add_inverse(out: CasadiExport, ca, gam, par, values: dict) -> None:
     qdd = ca.vertcat(*[value(derivative(s, 2)) for s in coords])
     u = ca.vertcat(*[value(s) for s in problem.u])
     names = ["q", "q_dot", "q_ddot", "u"]
-    out.inverse = ca.Function("inverse", [gam, par], [q, qd, qdd, u], ["gamma", "par"], names)
+    near = ca.Function("inverse_near", [gam, par, q_ref], [q, qd, qdd, u], ["gamma", "par", "q_ref"], names)
+    at_t0 = np.zeros(len(coords))
+    for k, v in centres:
+        at_t0[k] = v
+    out.inverse_near = near
+    out.inverse = ca.Function("inverse", [gam, par], near(gam, par, ca.DM(at_t0)), ["gamma", "par"], names)
+    out.angle_names = [s.name for s in angles]
     out.coordinate_names = [s.name for s in coords]
     out.control_names = [s.name for s in problem.u]
     # the admissibility conditions, resolved to this form's unknowns as for the compiled outputs
@@ -361,13 +438,25 @@ def _add_inverse(out: CasadiExport, ca, gam, par, values: dict) -> None:
     rel_all = Formulation._relations(ns)
     exprs = [Formulation._resolve(c.expr, rel_all) for c in conds]
     vals = to_sx(exprs, known) if exprs else []
-    out.conditions = ca.Function("conditions", [gam, par], [ca.vertcat(*vals) if vals else ca.SX(0, 1)], ["gamma", "par"], ["c"])
+    c_near = ca.Function("conditions_near", [gam, par, q_ref], [ca.vertcat(*vals) if vals else ca.SX(0, 1)])
+    out.conditions = ca.Function("conditions", [gam, par], [c_near(gam, par, ca.DM(at_t0))], ["gamma", "par"], ["c"])
     out.condition_names = [c.quantity for c in conds]
+
+
+@dataclass
+class _Angle:
+    """An angle of the closed-form position level: its cosine and sine, and
+    its value at ``t0`` on the branch of the initial guess."""
+
+    cos: Any
+    sin: Any
+    at_t0: float
 
 
 def _closed_form(problem, dae: DAE, eqs: list, unknowns: list) -> list:
     """Closed-form solution of the position level for ``unknowns``, on the
-    branch nearest to the problem's initial guess at ``t0``."""
+    branch nearest to the problem's initial guess at ``t0``: per unknown an
+    expression, or an :class:`_Angle`."""
     # cos(phi), sin(phi) of an angle become unknowns on the unit circle
     rep, unk, circle, angles = {}, [], [], {}
     for s in unknowns:
@@ -401,7 +490,7 @@ def _closed_form(problem, dae: DAE, eqs: list, unknowns: list) -> list:
         for s in unknowns:
             if s in angles:
                 C, S = angles[s]
-                row.append(sp.atan2(c[S], c[C]))
+                row.append((c[C], c[S]))
             else:
                 row.append(c[s])
         sols.append(row)
@@ -419,20 +508,18 @@ def _closed_form(problem, dae: DAE, eqs: list, unknowns: list) -> list:
     best, best_dist = None, math.inf
     for row in sols:
         try:
-            val = np.array([complex(sp.sympify(e).xreplace(point).evalf()) for e in row])
+            val = np.array([complex(sp.atan2(e[1], e[0]).xreplace(point).evalf() if isinstance(e, tuple) else sp.sympify(e).xreplace(point).evalf()) for e in row])
         except (TypeError, ValueError):
             continue
         if not np.all(np.isfinite(val)) or np.max(np.abs(val.imag)) > 1e-9 * (1 + np.max(np.abs(val))):
             continue
         val = val.real
-        shift = []
         for k, s in enumerate(unknowns):  # an angle: the turn nearest to the guess
-            n = round((guess[k] - val[k]) / (2 * math.pi)) if s in angles else 0
-            val[k] += 2 * math.pi * n
-            shift.append(n)
+            if s in angles:
+                val[k] += 2 * math.pi * round((guess[k] - val[k]) / (2 * math.pi))
         dist = float(np.max(np.abs(val - guess)))
         if dist < best_dist:
-            best = [e + 2 * sp.pi * n if n else e for e, n in zip(row, shift)]
+            best = [_Angle(e[0], e[1], float(v)) if isinstance(e, tuple) else e for e, v in zip(row, val)]
             best_dist = dist
     if best is None:
         raise ModelError(f"{dae.name}: no real solution of the position level at t0 = {problem.reference.t0:g} s; check the reference")

@@ -354,34 +354,29 @@ _FORWARD: dict[str, _ForwardModel] = {}
 def _structure_key(problem, coordinates: str) -> str:
     import sympy as sp
     
-    from .problems import ServoProblem
-
-    if isinstance(problem, ServoProblem):
-        parts = ["servo", problem.name, problem.M, problem.f, problem.B, problem.s, problem.mu, problem.u]
-    elif coordinates == "minimal":
-        mu, phi = problem.minimal
-        parts = ["minimal", problem.name, problem.M, problem.f, problem.B1, phi, mu, problem.q, problem.u]
-    else:
-        parts = ["redundant", problem.name, problem.M, problem.f, problem.B1, problem.g, problem.q, problem.u, problem.lam]
+    parts = [coordinates, problem.name, problem.mass_matrix, problem.forcing, problem.outputs, problem.constraints]
+    parts += [tuple(problem.coordinates), tuple(problem.controls), tuple(problem.multipliers)]
+    if coordinates == "minimal" and problem.minimal is not None:
+        parts += list(problem.minimal)
     parts += [problem.gamma, tuple(problem.param_symbols)]
     return hashlib.sha256("\n".join(p if isinstance(p, str) else sp.srepr(p) for p in parts).encode()).hexdigest()
 
 
 def _coordinates(problem, coordinates: str | None) -> str:
     """The coordinates to simulate ``problem`` in (see the module docstring)."""
-    from .problems import CraneProblem, ServoProblem
+    from .problems.base import ProblemBase
 
     if coordinates is not None and coordinates not in COORDINATES:
         raise ParameterError(f"unknown coordinates {coordinates!r}; choose one of {', '.join(COORDINATES)} (or None)")
-    if isinstance(problem, ServoProblem):
+    if not isinstance(problem, ProblemBase):
+        raise ModelError(f"verify needs the solution of a CraneProblem or ServoProblem, got {type(problem).__name__}")
+    if not problem.multipliers:  # no holonomic constraints: the coordinates are minimal
         if coordinates == "redundant":
             raise ModelError(
                 f"the servo problem {problem.name!r} is given in minimal coordinates (1a)-(1b) and has no "
                 "redundant form; use coordinates='minimal' (the default)"
             )
         return "minimal"
-    if not isinstance(problem, CraneProblem):
-        raise ModelError(f"verify needs the solution of a CraneProblem or ServoProblem, got {type(problem).__name__}")
     if coordinates == "minimal" and problem.minimal is None:
         raise ModelError(
             f"forward simulation of {problem.name!r} in minimal coordinates needs a coordinate map; pass "
@@ -413,8 +408,7 @@ def forward_model(problem, coordinates: str | None = None) -> _ForwardModel:
         ``"redundant"`` for a :class:`ServoProblem`.
     """
     import sympy as sp
-    
-    from .problems import CraneProblem, ServoProblem
+
     from .symbolic import diff_t
 
     from .codegen.kernels import compile_dae
@@ -426,33 +420,29 @@ def forward_model(problem, coordinates: str | None = None) -> _ForwardModel:
     if hit is not None:
         return hit
     if coordinates == "minimal":
-        servo = problem if isinstance(problem, ServoProblem) else problem.to_minimal()
-        mu, nf = servo.mu, len(servo.mu)
-        rhs = servo.f + servo.B.T * sp.Matrix(servo.u)
-        if isinstance(problem, CraneProblem):
-            names = tuple(x.name for x in problem.x)
-        else:
-            names = tuple(e.name if isinstance(e, sp.Symbol) else f"s{i + 1}" for i, e in enumerate(servo.s))
-        outputs = [(f"M[{i},{j}]", servo.M[i, j]) for i in range(nf) for j in range(nf)]
+        servo = problem.to_minimal()
+        mu, nf = servo.coordinates, len(servo.coordinates)
+        rhs, M = servo.forcing, servo.mass_matrix
+        names = problem.output_names  # a crane's load coordinates, not the names of its minimal form's s(mu)
+        outputs = [(f"M[{i},{j}]", M[i, j]) for i in range(nf) for j in range(nf)]
         outputs += [(f"rhs[{s.name}]", e) for s, e in zip(mu, rhs)]
-        outputs += [(f"s[{name}]", e) for name, e in zip(names, servo.s)]
+        outputs += [(f"s[{name}]", e) for name, e in zip(names, servo.outputs)]
         dae = minimal_index5_form(servo)
         model = _MinimalModel(compile_dae(dae, outputs).module, tuple(mu), tuple(servo.u), names, len(dae.variables), len(outputs))
     else:
         crane = problem
-        q, n, m = crane.q, crane.n, crane.m
+        q, n, m = crane.coordinates, len(crane.coordinates), len(crane.multipliers)
         qd = sp.Matrix(crane.velocities)
-        BT = sp.Matrix.vstack(crane.B1.T, sp.zeros(len(crane.x), crane.a))
-        rhs = crane.f + BT * sp.Matrix(crane.u)
+        rhs, M = crane.forcing, crane.mass_matrix
         Gdqd = diff_t(crane.G, q) * qd  # (d/dt G) q', the velocity term of g''
-        outputs = [(f"M[{i},{j}]", crane.M[i, j]) for i in range(n) for j in range(n)]
+        outputs = [(f"M[{i},{j}]", M[i, j]) for i in range(n) for j in range(n)]
         outputs += [(f"rhs[{s.name}]", e) for s, e in zip(q, rhs)]
         outputs += [(f"G[{k},{j}]", crane.G[k, j]) for k in range(m) for j in range(n)]
         outputs += [(f"Gdot_qdot[{k}]", Gdqd[k]) for k in range(m)]
-        outputs += [(f"g[{k}]", crane.g[k]) for k in range(m)]
+        outputs += [(f"g[{k}]", crane.constraints[k]) for k in range(m)]
         dae = index5_form(crane)
         model = _RedundantModel(
-            compile_dae(dae, outputs).module, tuple(q), tuple(crane.u), tuple(x.name for x in crane.x), len(dae.variables), len(outputs), m=m
+            compile_dae(dae, outputs).module, tuple(q), tuple(crane.controls), crane.output_names, len(dae.variables), len(outputs), m=m
         )
     _FORWARD[key] = model
     return model
@@ -480,12 +470,8 @@ def _pieces(problem, t0: float, t1: float) -> np.ndarray:
 
 def _flat_crane(problem) -> CraneProblem | None:
     """The crane whose flat reference (13) gives the exact controls of ``problem``."""
-    from .problems import CraneProblem
-
-    if isinstance(problem, CraneProblem):
-        return problem
-    crane = getattr(problem, "crane", None)
-    if isinstance(crane, CraneProblem) and crane.reference is problem.reference and tuple(crane.u) == tuple(problem.u):
+    crane = problem.redundant_form  # a crane itself, or the crane a servo problem was derived from
+    if crane is not None and crane.reference is problem.reference and tuple(crane.u) == tuple(problem.u):
         return crane
     return None
 
@@ -692,7 +678,7 @@ def control_errors(solution, interpolation: str | None = None, per_interval: int
     t = np.asarray(solution.t, dtype=float)
     if t.size < 2:
         raise ParameterError(f"the solution has {t.size} time point(s); errors between grid points need at least 2")
-    kind = _interpolation(solution, interpolation, exact=False)
+    how = _interpolation(solution, interpolation, exact=False)
     U = _controls(solution, problem, t)
     names = [s.name for s in problem.u]
     ref_grid = solution.reference()
@@ -703,21 +689,21 @@ def control_errors(solution, interpolation: str | None = None, per_interval: int
     theta = np.arange(1, per_interval + 1) / (per_interval + 1)
     h = np.diff(t)
     times = (t[J, None] + theta[None, :] * h[J, None]).ravel()
-    if kind == "linear":
+    if how == "linear":
         Uh = np.column_stack([np.interp(times, t, U[:, i]) for i in range(len(names))])
         label = "linear"
-    elif kind == "hold":
+    elif how == "hold":
         Uh = U[np.searchsorted(t, times, side="left")]
         label = "hold"
     else:
-        k = min(_SPLINE_DEGREE.get(kind, 5), t.size - 1)
+        k = min(_SPLINE_DEGREE.get(how, 5), t.size - 1)
         label = _DEGREE_NAMES[k]
         from scipy.interpolate import make_interp_spline  # SciPy only for splines: its import is a third of a cached solve
 
         Uh = make_interp_spline(t, U, k=k)(times)
     ref = (getattr(solution, "_exact", None) or exact_reference(problem))(times)
     between = {n: float(np.max(np.abs(Uh[:, i] - ref[n]))) for i, n in enumerate(names)}
-    return ControlErrors(at_grid, between, label, int(t.size), int(times.size), int(J.size), kind)
+    return ControlErrors(at_grid, between, label, int(t.size), int(times.size), int(J.size), how)
 
 
 # --- the result ---------------------------------------------------------------------
@@ -964,14 +950,14 @@ def verify(
             "verify a solution of servodae.solve"
         )
     crane = _flat_crane(problem)
-    kind = _interpolation(solution, interpolation, crane is not None)
+    how = _interpolation(solution, interpolation, crane is not None)
     model = forward_model(problem, coords)
     t0, t1 = float(t_sol[0]), float(t_sol[-1])
     samples = 0
-    if kind == "exact":
+    if how == "exact":
         segments, samples = _exact_segments(crane, t0, t1)
     else:
-        segments = _sampled_segments(problem, t_sol, _controls(solution, problem, t_sol), kind)
+        segments = _sampled_segments(problem, t_sol, _controls(solution, problem, t_sol), how)
 
     par = problem.param_values()
     x = model.project(_initial_state(solution, problem, model, t0), par)
@@ -987,7 +973,7 @@ def verify(
         deviation=deviation,
         max_deviation=float(np.max(np.linalg.norm(deviation, axis=1))),
         outputs=model.outputs,
-        interpolation=kind,
+        interpolation=how,
         states=dict(zip(model.state_names, X.T)),
         problem=problem.name,
         nfev=nfev,
@@ -999,7 +985,8 @@ def verify(
         integrator=integrator,
         rtol=rtol,
         atol=atol,
-        is_crane=problem.kind == "crane",
+        # the outputs are load coordinates (2c), in metres: coordinates that no control drives
+        is_crane=set(problem.outputs) <= set(problem.coordinates) - set(problem.driven_coordinates),
     )
 
 

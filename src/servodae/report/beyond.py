@@ -158,19 +158,18 @@ def run_case(case: Case, root: Path) -> dict:
         ``check`` (the forward check's deviation).
     """
     import servodae
-    from ..problems import ServoProblem
 
     prob = case.make()
     fine = np.linspace(prob.reference.t0, prob.reference.tf, 801)
     ref = servodae.flat_solution(prob, fine)
-    controls = [s.name for s in prob.u]
-    coords = [s.name for s in (prob.mu if isinstance(prob, ServoProblem) else prob.p)]
-    if isinstance(prob, ServoProblem):
-        forms = servodae.reductions.servo_forms(prob)
-        structure = f"{len(forms) - 1} rounds of minimal extension, indices {', '.join(str(f.index) for f in forms)}"
-    else:
-        flat = servodae.formulation(prob, "flat")
+    controls = [s.name for s in prob.controls]
+    coords = [s.name for s in prob.driven_coordinates]
+    flat = servodae.formulation(prob, "flat")
+    if flat.nq:  # differential variables of the exact inverse: internal dynamics (Remark 6)
         structure = f"index-1 form (13) with internal dynamics in {', '.join(flat.variable_names[: flat.nq])}"
+    else:
+        forms = servodae.reductions.servo_forms(prob.to_minimal())
+        structure = f"{len(forms) - 1} rounds of minimal extension, indices {', '.join(str(f.index) for f in forms)}"
     figs = []
     write_csv(root / "csv" / f"beyond_{case.name}_ref.csv", {"t": fine, **{n: ref[n] for n in controls + coords}})
     num = servodae.solve(prob, case.methods[0], dt=case.figure_dt)

@@ -372,3 +372,86 @@ def test_readme_mechanics_example_runs(tmp_path):
     assert first == "Matrix([[m_t, 0], [0, J/r**2]]) Matrix([[1, 0], [0, 1/r]])"
     m_w0, err = map(float, second.split())
     assert abs(m_w0 + 98.1) < 1e-9 and 11.0 < err < 12.0  # as the README's own crane: 11.5 N
+
+
+# -- issue 22: bare expressions, parameters, speeds servodae cannot take ----------------------
+def test_one_output_may_be_given_alone():
+    """``outputs=x2`` (no list) was a TypeError; it is one output, as ``[x2]`` (item 10)."""
+    km, (x1, x2, F) = chain_kane()
+    cat = chain(2)
+    kw = dict(params=dict(m1=1.0, m2=1.5, k=4.0), reference=cat.reference, initial_guess={x1: 0.0, x2: 0.0})
+    alone, listed = from_mechanics(km, outputs=x2, controls=F, **kw), from_mechanics(km, outputs=[x2], **kw)
+    assert alone.s == listed.s and alone.u == listed.u
+    lm, (s, l, x, z, F_t, M_w) = planar_lagrange()
+    with pytest.raises(ModelError, match="must be an expression or a list"):
+        from_mechanics(lm, load=3.5, params=PLANAR)
+
+
+def test_params_that_are_not_a_mapping_are_refused():
+    km, (x1, x2, F) = chain_kane()
+    with pytest.raises(ModelError, match=r"params must map each constant.*got list \[1.0, 1.5\]"):
+        from_mechanics(km, outputs=[x2], params=[1.0, 1.5])
+
+
+@pytest.mark.parametrize("value", ["abc", 1 + 2j, [1 + 2j]])
+def test_parameter_values_that_are_not_real_numbers_are_refused(value):
+    km, (x1, x2, F) = chain_kane()
+    with pytest.raises(servodae.ParameterError, match="m1"):
+        from_mechanics(km, outputs=[x2], params=dict(m1=value, m2=1.5, k=4.0))
+
+
+def test_kane_with_dependent_speeds_is_refused():
+    """The docstring said refused; a velocity constraint with a dependent
+    speed was accepted (item 15)."""
+    x1, x2, u1, u2, F = dynamicsymbols("x1 x2 u1 u2 F")
+    N, O = ReferenceFrame("N"), Point("O")
+    O.set_vel(N, 0)
+    P1, P2 = O.locatenew("P1", x1 * N.x), O.locatenew("P2", x2 * N.x)
+    P1.set_vel(N, u1 * N.x)
+    P2.set_vel(N, u2 * N.x)
+    km = KanesMethod(
+        N, q_ind=[x1], q_dependent=[x2], u_ind=[u1], u_dependent=[u2], kd_eqs=[u1 - x1.diff(), u2 - x2.diff()],
+        configuration_constraints=[x2 - x1 - 1], velocity_constraints=[u2 - u1],
+    )
+    km.kanes_equations([Particle("c1", P1, 1), Particle("c2", P2, 2)], [(P1, F * N.x)])
+    with pytest.raises(ModelError, match=r"dependent or auxiliary .*\(x2, u2\)"):
+        from_mechanics(km, outputs=[x2], reference=servodae.rest_to_rest([1.0], [2.0], 0.0, 3.0))
+
+
+def _kane_style_planar_system():
+    """The planar crane as a System with generalized speeds u_* of its own
+    (Kane's style) and the rope as a holonomic constraint."""
+    s, l, x, z, F_t, M_w = dynamicsymbols("s l x z F_t M_w")
+    us = dynamicsymbols("u_s u_l u_x u_z")
+    m_t, m, J, r, g = sp.symbols("m_t m J r g")
+    ground = RigidBody("ground")
+    N, O = ground.frame, ground.masscenter
+    O.set_vel(N, 0)
+    W = ReferenceFrame("W")
+    W.orient_axis(N, N.y, l / r)
+    W.set_ang_vel(N, us[1] / r * N.y)
+    Pt = O.locatenew("Pt", s * N.x)
+    Pt.set_vel(N, us[0] * N.x)
+    Pl = O.locatenew("Pl", x * N.x + z * N.z)
+    Pl.set_vel(N, us[2] * N.x + us[3] * N.z)
+    trolley, load = Particle("trolley", Pt, m_t), Particle("load", Pl, m)
+    system = System.from_newtonian(ground)
+    system.add_bodies(trolley, RigidBody("drum", O, W, 0, (inertia(W, 0, J, 0), O)), load)
+    system.q_ind, system.q_dep = [s, l, x], [z]
+    system.u_ind, system.u_dep = us[:3], [us[3]]
+    system.kdes = [u - q.diff() for u, q in zip(us, (s, l, x, z))]
+    system.add_holonomic_constraints(((x - s) ** 2 + z**2 - l**2) / 2)
+    system.add_loads(Force(trolley, F_t * N.x), Torque(W, M_w * N.y), Force(load, -m * g * N.z))
+    return system, (s, l, x, z)
+
+
+@pytest.mark.parametrize("formed", [False, True])
+def test_kane_style_system_for_lagranges_method_names_its_speeds(formed):
+    """Formed by Lagrange's method (it has a constraint), a System in speeds
+    u_* gave "no controls" (item 15): the error names the speeds and the fix."""
+    system, (s, l, x, z) = _kane_style_planar_system()
+    if formed:
+        system.form_eoms(LagrangesMethod)
+    with pytest.raises(ModelError, match=r"generalized speeds \(u_s, u_l, u_x, u_z\) are not the time derivatives") as err:
+        from_mechanics(system, load=[x, z], params=PLANAR, reference=servodae.models.planar().reference)
+    assert "no controls" not in str(err.value) and "q.diff()" in str(err.value)

@@ -32,6 +32,7 @@ the documentation of ``sympy.physics.mechanics`` (``LagrangesMethod``,
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import sympy as sp
@@ -79,7 +80,9 @@ def from_mechanics(
         when it has holonomic constraints and by Kane's method otherwise.
     outputs : sequence of expressions, length a, optional
         The servo outputs ``s(q)`` in the model's coordinates (functions of
-        time or names): gives a :class:`ServoProblem` (1a)-(1b).
+        time or names): gives a :class:`ServoProblem` (1a)-(1b).  One
+        expression alone is one output (as are one coordinate for ``load``
+        and one control for ``controls``).
     load : sequence of coordinates, length a, optional
         The load coordinates ``x`` (Cartesian, constant mass): gives a
         :class:`CraneProblem` (2a)-(2c) whose servo constraints are
@@ -109,10 +112,12 @@ def from_mechanics(
     ------
     ModelError
         For a model servodae cannot take (nonholonomic constraints,
-        dependent speeds with Kane's method, kinematic differential
-        equations that are not linear in the speeds), controls that do not
-        enter linearly or act on the load, functions of time that are
-        neither coordinates nor controls.
+        dependent or auxiliary speeds with Kane's method, kinematic
+        differential equations that are not linear in the speeds, a
+        ``System`` whose speeds are not the coordinates' derivatives formed
+        by Lagrange's method), controls that do not enter linearly or act on
+        the load, functions of time that are neither coordinates nor
+        controls, ``params`` that is not a mapping.
 
     Examples
     --------
@@ -138,6 +143,11 @@ def from_mechanics(
     [m1,  0],
     [ 0, m2]]), Matrix([[1, 0]]))
     """
+    outputs, load, controls = (_listed(v, what) for v, what in ((outputs, "outputs"), (load, "load"), (controls, "controls")))
+    if params is not None and not isinstance(params, Mapping):
+        raise ModelError(
+            f"params must map each constant of the model to its value, e.g. params={{'m': 1.0}}, got {type(params).__name__} {params!r:.60}"
+        )
     eqs = _equations(model)
     qs = _as_symbols(eqs.q, "coordinates of the mechanics model")
     coord_names = {s.name for s in qs}
@@ -201,6 +211,19 @@ def from_mechanics(
     return CraneProblem(p, x, M, f, BT[: len(p), :].T, g, u, **common, **kw)
 
 
+def _listed(value, what: str):
+    """``value`` as a list: one expression (coordinate, control, name) alone
+    is a list of one."""
+    if value is None:
+        return None
+    if isinstance(value, (str, sp.Basic)) and not isinstance(value, sp.MatrixBase):
+        return [value]
+    try:
+        return list(value)
+    except TypeError:
+        raise ModelError(f"{what} must be an expression or a list of them, got {type(value).__name__} {value!r:.60}") from None
+
+
 def _time_functions(expr) -> set:
     return set(sp.sympify(expr).atoms(sp.core.function.AppliedUndef))
 
@@ -210,9 +233,11 @@ def _equations(model) -> _Equations:
     from sympy.physics.mechanics import KanesMethod, LagrangesMethod, System
 
     if isinstance(model, System):
+        lagrange = isinstance(model.eom_method, LagrangesMethod) or (model.eom_method is None and len(model.holonomic_constraints))
+        if lagrange:
+            _check_speeds_for_lagrange(model)
         if model.eom_method is None:
-            method = LagrangesMethod if len(model.holonomic_constraints) else KanesMethod
-            model.form_eoms(method)
+            model.form_eoms(LagrangesMethod if lagrange else KanesMethod)
         if isinstance(model.eom_method, KanesMethod) and (len(model.q_dep) or len(model.u_dep)):
             raise ModelError(
                 "Kane's method eliminated the dependent coordinates of the holonomic constraints; "
@@ -227,6 +252,29 @@ def _equations(model) -> _Equations:
         f"from_mechanics takes a LagrangesMethod, a KanesMethod or a System of sympy.physics.mechanics, "
         f"got {type(model).__name__}"
     )
+
+
+def _check_speeds_for_lagrange(system) -> None:
+    """Lagrange's method differentiates the kinetic energy and the virtual
+    work by the coordinates' rates ``q'``: written in other generalized
+    speeds (Kane's style), both come out zero in them, and so the controls."""
+    t = _time()
+    rates = {q.diff(t) for q in system.q}
+    others = [u for u in system.u if u not in rates]
+    if others:
+        names = ", ".join(_time_function_name(u) or str(u) for u in others)
+        raise ModelError(
+            f"the System's generalized speeds ({names}) are not the time derivatives of its coordinates, and Lagrange's "
+            "method (used for its holonomic constraints) needs velocities in those derivatives: set u_ind and u_dep to "
+            "[q.diff() for q in ...] and the velocities of points and frames in q.diff(), or write the model in "
+            "minimal coordinates without constraints for Kane's method"
+        )
+
+
+def _time():
+    from sympy.physics.mechanics import dynamicsymbols
+
+    return dynamicsymbols._t
 
 
 def _lagrange(lm) -> _Equations:
@@ -250,6 +298,13 @@ def _kane(km) -> _Equations:
     except (AttributeError, ValueError, TypeError):
         raise ModelError("form Kane's equations first: km.kanes_equations(bodies, loads)") from None
     q, u = list(km.q), list(km.u)
+    dependent = [*getattr(km, "_qdep", ()), *getattr(km, "_udep", ()), *getattr(km, "_uaux", ())]
+    if dependent:
+        names = ", ".join(_time_function_name(v) or str(v) for v in dependent)
+        raise ModelError(
+            f"Kane's method with dependent or auxiliary coordinates or speeds ({names}) is not supported; use as many "
+            "independent generalized speeds as coordinates (or LagrangesMethod with holonomic constraints for a crane)"
+        )
     if M_K.shape != (len(u), len(u)) or len(q) != len(u):
         raise ModelError(
             "Kane's method with dependent or auxiliary speeds is not supported; use as many independent "

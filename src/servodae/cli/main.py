@@ -12,7 +12,14 @@ Before any work the command refuses what it cannot finish: a grid whose
 results would need more than :data:`MEMORY_LIMIT` or run longer than
 :data:`TIME_LIMIT` (the message gives the estimate and the step size that
 fits), an animation of more than :data:`MAX_FRAMES` frames, and outputs
-that cannot be written.  SIGTERM and SIGHUP are handled like Ctrl-C: the
+that cannot be written.  An output never replaces an input: the model file
+(by any name, link or hard link) is refused before it runs, and so is any
+file the model file reads while it loads (a module it imports, a data
+file), once it has.  An output that is a symbolic link is written through
+(:mod:`servodae.io`).  What a model file prints while it loads goes to
+stderr, so stdout carries the command's output alone (the CSV of
+``--out -``); a model file that calls ``sys.exit`` is an error of the
+file.  SIGTERM and SIGHUP are handled like Ctrl-C: the
 temporaries are removed, the old outputs stay, and the exit code is
 128 + the signal number.  Warnings are shown one line each after a
 successful run.

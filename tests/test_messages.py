@@ -1,0 +1,69 @@
+"""Messages of issue 22 (items 15, 16) in the command line and the file
+writers: what a user reads names the quantity, the value and the fix, with
+no empty list entry, no " -> None", no traceback."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+
+import pytest
+
+
+def run_here(*args: str) -> subprocess.CompletedProcess:
+    from servodae.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(list(args))
+        except SystemExit as e:
+            rc = e.code if isinstance(e.code, int) else 1
+    return subprocess.CompletedProcess(args, rc, out.getvalue(), err.getvalue())
+
+
+def one_line(res) -> str:
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("out", ["-", "study.csv"])
+def test_a_single_suffix_is_named_without_an_empty_entry(tmp_path, out):
+    """``give a file name ending in  or .nc``: one suffix, no list (item 15)."""
+    target = out if out == "-" else str(tmp_path / out)
+    line = one_line(run_here("sweep", "planar", "--param", "m=50:60:2", "--out", target))
+    assert "ending in .nc" in line and "in  or" not in line and ", or" not in line, line
+    assert "plot" not in line  # the netCDF file is not a plot
+
+
+def test_several_suffixes_read_as_a_list(tmp_path):
+    line = one_line(run_here("solve", "planar", "--method", "flat", "--plot", str(tmp_path / "p.bmp")))
+    assert line.endswith("ending in .png, .svg or .pdf"), line
+    line = one_line(run_here("solve", "planar", "--method", "flat", "--plot", "-"))
+    assert "a plot cannot go to stdout" in line and line.endswith(".png, .svg or .pdf"), line
+
+
+def test_an_unwritable_output_in_the_command_line_names_one_file(tmp_path, monkeypatch):
+    """The rewritten OS error names the user's file once, with no trailing
+    ``-> None`` (item 15), also where its text is shown whole."""
+    import tempfile
+
+    real = tempfile.mkstemp
+
+    def mkstemp(*args, dir=None, prefix="", suffix="", **kw):
+        if dir is not None and os.path.samefile(dir, tmp_path):
+            raise PermissionError(13, "Permission denied", os.path.join(dir, f"{prefix}abcdefgh{suffix}"), "/elsewhere")
+        return real(*args, dir=dir, prefix=prefix, suffix=suffix, **kw)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    import servodae
+
+    sol = servodae.solve(servodae.models.planar(), "flat", dt=0.5)
+    with pytest.raises(PermissionError) as err:
+        sol.to_csv(tmp_path / "result.csv")
+    assert "None" not in str(err.value) and "elsewhere" not in str(err.value), str(err.value)
+    assert str(err.value).endswith(f"'{tmp_path / 'result.csv'}'")

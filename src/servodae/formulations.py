@@ -12,6 +12,7 @@ DAEs that do not come from a crane.
 
 from __future__ import annotations
 
+import copy
 import json
 import warnings
 from typing import TYPE_CHECKING, Callable, Mapping
@@ -43,11 +44,15 @@ def formulation(problem, name: str) -> "Formulation":
         return problem.formulation(name)
     from .reductions import get_reduction
 
-    reduction = get_reduction(name)
     cache = problem.cache("_formulations", dict)
     if name not in cache:
-        reduction.check(problem)
-        cache[name] = Formulation(problem, form=name)
+        root = getattr(problem, "case_of", None)
+        if root is not None:  # a case (servodae.solving.case): the root's kernels, the case's values
+            cache[name] = formulation(root, name).bound(problem)
+        else:
+            reduction = get_reduction(name)
+            reduction.check(problem)
+            cache[name] = Formulation(problem, form=name)
     return cache[name]
 
 
@@ -228,9 +233,6 @@ class Formulation:
         self.record = meta
         self._meanings = None
         self.gamma_order = meta.get("gamma_order", 4)
-        if self.problem is not None:
-            order = self.gamma_order
-            self.jets = lambda t: self.problem.reference_jets(t, order)
         self.name = meta["name"]
         self.index = meta["index"]
         self.nq = meta["nq"]
@@ -313,6 +315,24 @@ class Formulation:
                 break
             e = new
         return e
+
+    # -- values ------------------------------------------------------------------
+    def jets(self, t) -> np.ndarray:
+        """The inputs at times ``t`` in kernel layout, ``(len(t), n_inputs)``:
+        the problem's reference and its derivatives up to :attr:`gamma_order`
+        (a formulation of :meth:`from_dae` has the ``jets`` it was given)."""
+        return self.problem.reference_jets(t, self.gamma_order)
+
+    def bound(self, problem) -> "Formulation":
+        """This formulation with the values of ``problem``: its parameters
+        and reference, the same compiled kernels (they take both as
+        arguments).  ``problem`` must have the structure of this one's: a
+        case of it (:func:`servodae.solving.case`)."""
+        view = copy.copy(self)
+        view.__dict__.pop("_floor_calibration", None)  # measured with the other values
+        view.crane = view.problem = problem
+        view.params = problem.param_values()
+        return view
 
     # -- numerics --------------------------------------------------------------
     @property

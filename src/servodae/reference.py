@@ -24,6 +24,9 @@ if TYPE_CHECKING:
 
 __all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "minimal_coordinates"]
 
+#: Points of the continuation from a problem's start to a case's moved start (:meth:`FlatReference._guess`).
+START_PATH = 9
+
 #: Continuation points on ``[t0, max t]`` when the requested times are sparse
 #: or unsorted: fine enough that Newton never jumps to the mirror branch.
 CONTINUATION_POINTS = 401
@@ -59,7 +62,14 @@ class _Reference:
 
     def start(self, form, t0: float) -> np.ndarray:
         """The consistent step unknowns of formulation ``form`` at ``t0``."""
-        return form.y_from_state(self.state(t0))
+        t, Y, gam = self.solve([t0])
+        vals = self.form.named(Y, gam)
+        jets0 = gam[0, : 3 * self.crane.a]
+        cols = _selection(self.crane, self.form, form)
+        if cols is None:  # the coordinate map's Gauss-Newton: state_from itself
+            return form.y_from_state(state_from(self.crane, vals, jets0))
+        names, idx = cols
+        return np.concatenate([[vals[n][0] for n in names], jets0])[idx]
 
     def state(self, t0: float | None = None) -> dict:
         """Consistent values ``symbol -> value`` at ``t0`` (default: the start):
@@ -107,6 +117,25 @@ class FlatReference(_Reference):
             raise ModelError("the problem has no reference trajectory")
         self.crane = crane
         self.form = formulation(crane, "flat")
+
+    def _guess(self) -> np.ndarray:
+        """Newton's start at ``t0``: from the initial guess, or, for a case
+        whose start was moved (:func:`servodae.solving.case`), continued
+        from the start of the problem it is a case of along a straight path
+        of the jets at ``t0`` (so that Newton stays on that problem's
+        solution branch, which the initial guess was given for)."""
+        origin = getattr(self.crane, "guess_origin", None)
+        if origin is None:
+            return super()._guess()
+        if getattr(self, "_moved_guess", None) is None:
+            g_from, y_from = origin
+            g0 = self.form.jets([self.crane.reference.t0])[0]
+            w = np.linspace(0.0, 1.0, START_PATH)
+            path = g_from[None, :] * (1 - w[:, None]) + g0[None, :] * w[:, None]
+            path[-1] = g0
+            Y, _ = BlockSolve().integrate(self.form, w, y_from, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
+            self._moved_guess = Y[-1]
+        return self._moved_guess.copy()
 
     def solve(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unknowns of (13) at times ``t``; returns ``(t, Y, gam)``."""
@@ -299,6 +328,48 @@ def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
             for j in range(3):
                 st[derivative(s, j)] = M[j, i, 0]
     return st
+
+
+#: Start selections by structure (see :func:`_selection`).
+_SELECTIONS: dict = {}
+
+
+def _selection(crane, flat, form):
+    """Where each step unknown of ``form`` at the start comes from, when the
+    start is a selection: ``(names, idx)`` such that ``concatenate([flat
+    quantities by names, jets at t0])[idx]`` is what :func:`state_from`
+    followed by ``form.y_from_state`` gives -- found once per structure by
+    running them on distinct tags.  ``None`` when the form needs the minimal
+    coordinates of a coordinate map (Gauss-Newton, not a selection): then
+    :func:`state_from` runs.
+
+    The consistent start is one function, :func:`state_from`; this only
+    avoids its symbolic bookkeeping on every solve of the same structure
+    (a sweep's cases, repeated solves)."""
+    key = (type(crane).__name__, crane.a, tuple(flat.names), tuple(form.variable_names), tuple(form.record["meanings"]),
+           getattr(crane, "minimal", None) is not None)
+    if key in _SELECTIONS:
+        return _SELECTIONS[key]
+    import copy
+
+    from .symbolic.jets import base_of
+
+    minimal = getattr(crane, "minimal", None)
+    if minimal is not None:
+        extra = set(minimal[0]) - set(crane.q)
+        if any(base_of(m) in extra for m in form.meanings):
+            _SELECTIONS[key] = None
+            return None
+        crane = copy.copy(crane)  # the minimal coordinates are not unknowns of this form: no Gauss-Newton
+        crane.minimal = None
+    names = sorted(flat.names)
+    tags = {n: np.array([float(i + 1)]) for i, n in enumerate(names)}
+    jtags = float(len(names) + 1) + np.arange(3 * crane.a, dtype=float)
+    y = form.y_from_state(state_from(crane, tags, jtags))
+    src = np.concatenate([np.arange(1.0, len(names) + 1.0), jtags])
+    idx = np.array([int(np.flatnonzero(src == v)[0]) for v in y])
+    _SELECTIONS[key] = (names, idx)
+    return _SELECTIONS[key]
 
 
 def _lambdified(crane: CraneProblem):

@@ -9,6 +9,7 @@ integrators it is meant for) and :data:`servodae.integrators.INTEGRATORS`:
 
 from __future__ import annotations
 
+import copy
 import math
 import numbers
 import warnings
@@ -34,6 +35,7 @@ __all__ = [
     "roundoff_floor",
     "default_method",
     "time_grid",
+    "case",
 ]
 
 
@@ -60,9 +62,20 @@ def _describe(integrator: Integrator, form: str) -> str:
     return f"{integrator.name} on the {red.description}; {orders}"
 
 
+_SPECS: dict = {}
+
+
 def _method_specs() -> dict[str, MethodSpec]:
     from .reductions import REDUCTIONS
 
+    # made again when a registry changes (a reduction or integrator registered at run time)
+    key = (tuple((form, tuple(red.methods.items())) for form, red in REDUCTIONS.items()), tuple((k, id(v)) for k, v in INTEGRATORS.items()))
+    if _SPECS.get("key") != key:
+        _SPECS["key"], _SPECS["specs"] = key, _build_specs(REDUCTIONS)
+    return _SPECS["specs"]
+
+
+def _build_specs(REDUCTIONS) -> dict[str, MethodSpec]:
     specs = {}
     for form, red in REDUCTIONS.items():
         for key, name in red.methods.items():
@@ -499,6 +512,52 @@ def flat_solution(problem, t) -> Solution:
     ref = exact_reference(problem)
     vals = ref(np.asarray(t, dtype=float))
     return Solution(vals["t"], vals, problem, ref.form, get_integrator("block"), reference=vals)
+
+
+def case(problem, params=None, reference=None, origin=None):
+    """``problem`` with other parameter values and another reference, bound
+    to the same compiled formulations: what a sweep solves per case.
+
+    The kernels take the parameters and the reference jets as arguments, so
+    a case derives and compiles nothing; its formulations are the root
+    problem's with the case's values (:meth:`Formulation.bound`), and
+    :func:`solve` and :func:`integrate` run on it as on any problem.  The
+    structure (pivots, the index, the branch of the reduced forms) is the
+    root problem's; the checks that depend on the values are the caller's
+    (:func:`servodae.sweep` runs them vectorized over all cases).
+
+    Parameters
+    ----------
+    problem : CraneProblem or ServoProblem
+        The root problem (or a case of it).
+    params : array_like or mapping, optional
+        The parameter vector in the order of ``problem.param_symbols``, or
+        name -> value for some of them; default: the problem's.
+    reference : Trajectory, optional
+        Default: the problem's.
+    origin : tuple (jets, y), optional
+        The jets at ``t0`` and the flat solution there of the problem whose
+        initial guess is kept; given when ``reference`` moves the start, the
+        exact inverse continues from it to the new start
+        (:meth:`~servodae.reference.FlatReference._guess`).
+    """
+    root = getattr(problem, "case_of", None) or problem
+    new = copy.copy(problem)
+    new._drop_caches()
+    new.case_of = root
+    if params is not None:
+        values = dict(problem.params)
+        if isinstance(params, Mapping):
+            for k, v in params.items():
+                values[next(s for s in problem.param_symbols if s.name == getattr(k, "name", k))] = float(v)
+        else:
+            vec = np.asarray(params, dtype=float)
+            values = dict(zip(problem.param_symbols, map(float, vec)))
+        new.params = values
+    if reference is not None:
+        new.reference = reference
+    new.guess_origin = origin
+    return new
 
 
 def _check_initial(f: Formulation, y0: np.ndarray, initial: dict) -> None:

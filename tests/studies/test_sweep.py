@@ -1,13 +1,13 @@
 """servodae.sweep: many cases in one call, each as servodae.solve would give it.
 
 Every case of a sweep is checked against ``servodae.solve`` on the problem
-with that case's parameters and maneuver.  A sweep over parameters alone
-gives the same reference jets and hence the same numbers bit for bit; a
-sweep over maneuvers computes a case's jets as ``g0 + (gf - g0) s(t)`` from
-the profile's jets, which differ from the jets of the case's own
-``rest_to_rest`` by round-off (1e-16 relative), and the index-3 forms
-amplify that by ~1/h^2 in the controls: the comparison allows 1e-10
-relative there (measured 2e-12 for the cranes, 5e-11 for the chain).
+with that case's parameters and maneuver: a case is that problem solved by
+the same function, so the numbers agree bit for bit (a maneuver's reference
+is the problem's ``rest_to_rest`` moved to the case's end points, the very
+path a problem built for them has).  A case whose start moved continues the
+exact inverse at t0 from the problem's start, which ``solve`` of a problem
+built for the new start reaches from its own initial guess: the same
+solution to Newton's tolerance.
 """
 
 from __future__ import annotations
@@ -25,9 +25,7 @@ def _case_problem(problem, res, k):
     par = dict(zip(res.param_names, res.params[k]))
     q = problem.with_params(**par)
     if not (np.array_equal(res.start[k], ref.evaluate(ref.t0, 0)[0, :, 0]) and np.array_equal(res.end[k], ref.evaluate(ref.tf, 0)[0, :, 0])):
-        profile = "three_phase" if problem.name == "rotary" else "poly9"
-        rest = None if isinstance(problem, servodae.CraneProblem) else ref.rest_start
-        q = q.with_reference(servodae.rest_to_rest(res.start[k], res.end[k], ref.t0, ref.tf, profile=profile, rest_order=rest))
+        q = q.with_reference(ref.moved(res.start[k], res.end[k]))
     return q
 
 
@@ -126,7 +124,7 @@ def test_bad_input_is_refused(planar):
     with pytest.raises(servodae.ModelError, match="cannot keep F_x.*F_t"):
         sweep(planar, "be-redundant", 0.1, keep=["F_x"])
     waypoints = servodae.waypoint_path([0.0, 1.5, 3.0], [[0, -4], [2, -3], [5, -1]], continuity=4)
-    with pytest.raises(servodae.ModelError, match="not a straight-line rest-to-rest"):
+    with pytest.raises(servodae.ModelError, match="not a rest-to-rest maneuver"):
         sweep(planar.with_reference(waypoints), "be-redundant", 0.1, maneuvers={"end": {"x": [4.0]}})
 
 
@@ -185,3 +183,34 @@ def test_readme_design_study_example(monkeypatch, tmp_path, capsys):
     exec(compile(block, "README.md", "exec"), {})
     ok, peak = capsys.readouterr().out.split()
     assert int(ok) == 64 and -60.0 < float(peak) < -45.0  # M_w < 0 holds the load: its largest value is that of the lightest load
+
+
+def test_a_case_is_the_solve_of_that_case_on_a_coarse_grid(planar):
+    # on a coarse grid the exact inverse needs the adaptive continuation of
+    # solve (Newton jumps to the mirror branch l -> -l without it): the sweep
+    # used to refuse all three cases ("rope length l is not positive at t = 3 s")
+    masses = [50.0, 100.0, 150.0]
+    for dt, method in ((0.5, "be-redundant"), (1.0, "be-redundant"), (0.5, "flat")):
+        res = sweep(planar, method, dt, params={"m": masses})
+        assert res.status.tolist() == ["ok"] * 3, res.reason
+        for k, m in enumerate(masses):
+            sol = servodae.solve(planar.with_params(m=m), method, dt=dt)
+            for n in res.values:
+                np.testing.assert_array_equal(res.values[n][k], sol[n])
+            assert res.errors["F_t"][k] == sol.errors()["F_t"]
+
+
+def test_a_maneuver_case_is_the_solve_of_the_factory_maneuver():
+    # the chain's reference is a four-piece smoothstep: the sweep moves that
+    # path, it does not fit another profile to it (3.6e-7 apart at dt = 1e-3 before)
+    res = sweep(chain(2), "be-minimal", 0.001, maneuvers={"end": {"y1_d": [-2.0, 0.5]}})
+    assert res.ok.all()
+    for k, end in enumerate((-2.0, 0.5)):
+        sol = servodae.solve(chain(2, end=(end,)), "be-minimal", dt=0.001)
+        for n in res.values:
+            np.testing.assert_array_equal(res.values[n][k], sol[n])
+    # a moved start: the exact inverse continued from the problem's start, as
+    # solve reaches it from the factory's guess for that start
+    res = sweep(servodae.models.planar(), "be-redundant", 0.01, maneuvers={"start": {"x": [1.0]}, "end": {"x": [4.0]}})
+    sol = servodae.solve(servodae.models.planar(start=(1.0, -4.0), end=(4.0, -1.0)), "be-redundant", dt=0.01)
+    assert _relative(sol, res, 0) < 1e-10

@@ -1,24 +1,27 @@
 """Design studies: one problem solved for many parameter sets and maneuvers.
 
 :func:`sweep` derives and compiles once and checks what depends on the model
-alone once; per case only runtime data changes -- the parameter vector
-``par`` and the reference jets ``gam`` that the compiled loops take as
-arrays.  The checks that depend on the case are vectorized (mass matrix at
-the initial guess, the reference-only factors of ``det H_bar`` of
-Assumption 1) or compiled (the model's conditions at every computed point,
-by the loops themselves).  Cases run in chunks on a thread pool (the loops
-run without the GIL) or as tasks on a Dask cluster, where each worker loads
-the compiled kernels from the disk cache once.  A case that fails is
-recorded with its status and reason; the others go on.
+alone once.  A case is the problem with the case's parameters and reference
+(:func:`servodae.solving.case`, bound to the same compiled kernels, which
+take both as arguments), solved by the function :func:`servodae.solve`
+runs: the same consistent start, the same continuation of the exact
+inverse, so a case gives what ``solve`` gives for it, bit for bit.  The
+checks that depend on the case are vectorized (mass matrix at the initial
+guess, the reference-only factors of ``det H_bar`` of Assumption 1) or
+compiled (the model's conditions at every computed point, by the loops
+themselves).  Cases run in chunks on a thread pool (the compiled loops
+release the GIL) or as tasks on a Dask cluster, where each worker loads the
+compiled kernels from the disk cache once.  A case that fails is recorded
+with its status and reason; the others go on.
 
 The result is an :class:`xarray.Dataset` with dimensions ``(case, time)``
 (:func:`to_dataset`); :func:`plot_sweep` draws the envelope of every control
 and, for a two-parameter grid, the map of its peak.
 
-Varying the maneuver needs a straight-line rest-to-rest reference
-(:func:`servodae.rest_to_rest`, seed eq. (28)): ``gamma = g0 + (gf - g0)
-s(t)``, so a case's jets are an affine map of the jets of the scalar
-profile ``s``, computed once on the grid.
+Varying the maneuver needs a rest-to-rest reference
+(:func:`servodae.rest_to_rest`, seed eq. (28)): a case's reference is the
+same maneuver between its end points (:meth:`~servodae.trajectories.RestToRest.moved`),
+the reference that the problem built for those end points has.
 """
 
 from __future__ import annotations
@@ -47,20 +50,17 @@ from ..errors import (
     Status,
 )
 from ..formulations import formulation
-from ..integrators import BlockSolve, IntegrationFailure, RunStats, get_integrator
+from ..integrators import IntegrationFailure, get_integrator
 from ..problems import CraneProblem
 from ..reference import FlatReference, exact_reference
-from ..solving import METHOD_SPECS, _check_reference_once, default_method, time_grid
+from ..solving import METHOD_SPECS, _check_reference_once, _integrate_on, case, default_method, time_grid
 from ..symbolic import matrix_function
-from ..symbolic.jets import base_of
 
 __all__ = ["sweep", "SweepResult", "STATUSES", "estimate"]
 
 #: Per-case status values (``status`` of the result): ``ok`` and the reasons a case fails.
 STATUSES = ("ok", "parameter", "infeasible", "assumption", "newton", "singular", "nonfinite", "error")
 
-#: Points of the continuation from the problem's start to a case's start (the flat form at t0).
-START_PATH = 9
 
 
 # -- cases --------------------------------------------------------------------------
@@ -158,51 +158,6 @@ def _cases(problem, axes, grid: bool):
     return par, start, end, idx, sizes
 
 
-# -- reference jets -----------------------------------------------------------------
-
-
-def _profile(reference):
-    """The scalar profile ``s`` of a straight-line rest-to-rest reference
-    ``gamma = g0 + (gf - g0) s(t)`` (a :func:`rest_to_rest` of the seed's
-    profiles), or ``None`` if the reference is not one."""
-    from ..trajectories import rest_to_rest
-
-    t0, tf = reference.t0, reference.tf
-    g0 = reference.evaluate(t0, 0)[0, :, 0]
-    gf = reference.evaluate(tf, 0)[0, :, 0]
-    probe = t0 + (tf - t0) * np.array([0.07, 0.2, 0.31, 0.5, 0.66, 0.83, 0.95])
-    want = reference.evaluate(probe, 4)
-    orders = [None] + sorted({r for r in (getattr(reference, "rest_start", 0),) if r >= 1})
-    for profile in ("poly9", "three_phase"):
-        for rest in orders:
-            try:
-                s = rest_to_rest([0.0], [1.0], t0, tf, profile=profile, rest_order=rest)
-            except ServoDAEError:
-                continue
-            sv = s.evaluate(probe, 4)[:, 0, :]
-            got = (gf - g0)[None, :, None] * sv[:, None, :]
-            got[0] += g0[:, None]
-            if np.allclose(got, want, rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max())):
-                return s
-    return None
-
-
-# -- compiled loops without the GIL -------------------------------------------------
-#
-# The shared loops of :mod:`servodae.codegen.loops` are compiled with
-# ``nogil=True`` (``tests/studies/test_sweep.py`` asserts it), so the threads
-# of a chunk run the cases of a kernel module on all cores directly.
-
-
-def _view(form, par, jets, module):
-    """``form`` with the case's parameters, jets and the GIL-free loops."""
-    v = copy.copy(form)
-    v.params = par
-    v.jets = jets
-    v.kernels = dataclasses.replace(form.kernels, module=module)
-    return v
-
-
 # -- the engine: everything that is done once ---------------------------------------
 
 
@@ -240,39 +195,40 @@ def _problem_bytes(problem) -> bytes:
 
 class _Engine:
     """The symbolic work, compilation and model-only checks of a sweep, done
-    once per process; :meth:`run` solves a chunk of cases."""
+    once per process; :meth:`run` solves a chunk of cases.
+
+    A case is :func:`servodae.solving.case` of the problem, with its
+    parameters and its reference, solved by the function that
+    :func:`servodae.solve` calls (``_integrate_on``): the same consistent
+    start, the same continuation of the exact inverse, the same numbers.
+    """
 
     def __init__(self, plan: _Plan):
         self.plan = plan
         problem = self.problem = plan.problem
         spec = METHOD_SPECS[plan.method]
         self.integ = get_integrator(spec.integrator)
+        self.form_name = spec.form
         self.form = formulation(problem, spec.form)
         self.flat = formulation(problem, "flat")
         ref = exact_reference(problem)
         if not isinstance(ref, FlatReference):
             raise ModelError(f"sweep needs a differentially flat problem (its exact inverse on the grid); {problem.name!r} has internal dynamics")
-        self.ref = ref
         self.t = plan.t
         self.a = problem.a
-        self.mod = self.form.kernels.module
-        self.fmod = self.flat.kernels.module
         self.param_names = [s.name for s in problem.param_symbols]
-        self.profile = _profile(problem.reference) if plan.vary_reference else None
-        if plan.vary_reference and self.profile is None:
-            raise ModelError(
-                f"the reference of {problem.name!r} is not a straight-line rest-to-rest maneuver "
-                "(servodae.rest_to_rest); a sweep over maneuvers needs one (with_reference(rest_to_rest(...)))"
-            )
-        self.order = max(self.form.gamma_order, self.flat.gamma_order)
         ref0 = problem.reference
+        if plan.vary_reference and not callable(getattr(ref0, "moved", None)):
+            raise ModelError(
+                f"the reference of {problem.name!r} is not a rest-to-rest maneuver of servodae.rest_to_rest; "
+                "a sweep over maneuvers moves its end points (with_reference(rest_to_rest(...)))"
+            )
         self.g0 = ref0.evaluate(ref0.t0, 0)[0, :, 0]
         self.gf = ref0.evaluate(ref0.tf, 0)[0, :, 0]
-        self.S = self.profile.jets(self.t, self.order) if self.profile is not None else None
-        self.base_jets = problem.reference_jets(self.t, self.order)
-        # the problem's own start (the flat form at t0, from its initial guess)
-        self.guess = self.ref._guess()
-        self.y_base = self.ref.solve([self.t[0]])[1][0]
+        # the problem's own start, from which a case with a moved start is continued
+        t0 = np.array([self.t[0]])
+        _, Y0, gam0 = ref.solve(t0)
+        self.origin = (gam0[0], Y0[0])
         self.names = self.form.names
         self.keep = list(plan.keep) if plan.keep is not None else list(self.names)
         missing = [n for n in self.keep if n not in self.names]
@@ -282,24 +238,13 @@ class _Engine:
         self.err_names = [n for n in self.names if n in flat_names] if plan.errors else []
         self._mass_checks()
         self._factor_checks()
-        # the minimal coordinates enter the start only if they are unknowns of the form
-        extra = set(problem.minimal[0]) - set(problem.q) if isinstance(problem, CraneProblem) and problem.minimal is not None else set()
-        self._minimal = any(base_of(m) in extra for m in self.form.meanings)
-        self._plan = None
-        # kept quantities that are unknowns of the form need no outputs kernel
-        self._columns_only = set(self.keep) | set(self.err_names) <= set(self.form.variable_names)
 
-    # -- jets of a case ---------------------------------------------------------
-    def jets(self, start, end, t=None, order=None):
-        """Reference jets ``(len(t), (order + 1) a)`` of the case from ``start`` to ``end``."""
-        order = self.order if order is None else order
-        if self.profile is None or (np.array_equal(start, self.g0) and np.array_equal(end, self.gf)):
-            return self.base_jets[:, : (order + 1) * self.a] if t is None else self.problem.reference_jets(t, order)
-        S = self.S if t is None else self.profile.jets(np.asarray(t, dtype=float), self.order)
-        d = np.asarray(end) - np.asarray(start)
-        out = S[:, : order + 1, None] * d[None, None, :]
-        out[:, 0, :] += start
-        return out.reshape(S.shape[0], (order + 1) * self.a)
+    # -- the reference of a case ----------------------------------------------------
+    def reference(self, start, end):
+        """The case's reference: the problem's own, or the same maneuver moved to ``start``, ``end``."""
+        if np.array_equal(start, self.g0) and np.array_equal(end, self.gf):
+            return self.problem.reference
+        return self.problem.reference.moved(start, end)
 
     # -- model-only work for the vectorized per-case checks ---------------------
     def _mass_checks(self):
@@ -385,7 +330,7 @@ class _Engine:
                 if bad_par[k] is not None:
                     raise ParameterError(bad_par[k])
                 stats = self._case(par[k], start[k], end[k], out, errs, k)
-                newton[k] = stats.newton_iterations
+                newton[k] = stats.newton_iterations if stats is not None else 0
             except _CaseFailure as f:
                 status[k], reason[k] = f.status, str(f)
             except IntegrationFailure as f:
@@ -408,111 +353,30 @@ class _Engine:
         return res
 
     def _case(self, par, start, end, out, errs, k):
-        gam = self.jets(start, end)
+        reference = self.reference(start, end)
         hit = None
         if self.factors:  # they depend on the maneuver and a few parameters: once per distinct pair
             key = (start.tobytes(), end.tobytes(), par[self.factor_params].tobytes())
             hit = self._factor_seen.get(key, False)
             if hit is False:
+                gam = reference.jets(self.t, max(self.ngam // self.a - 1, 0))
                 hit = self._factor_seen[key] = self.check_factors(gam, par)
         if hit is not None:
             raise _CaseFailure(*hit)
-
-        def jets(tt, order=None):
-            return self.jets(start, end, tt, order)
-
-        fv = _view(self.flat, par, lambda tt: jets(tt, self.flat.gamma_order), self.fmod)
-        gflat = gam[:, : (self.flat.gamma_order + 1) * self.a]
-        y0f, from_guess = self._flat_start(fv, par, gflat[0])
-        block = BlockSolve()
-        if self.err_names or self.integ.kind == "algebraic":
-            # as the solution's reference: from the initial guess when the start is the problem's own
-            Yf, _ = block.integrate(fv, self.t, self.guess if from_guess else y0f, gflat, what="flat reference (13a)-(13d)")
-            ref = fv.named(Yf, gflat)
-        at_t0 = fv.named(y0f[None, :], gflat[:1])
-        if self.integ.kind == "algebraic":
-            vals, stats = ref, RunStats(steps=self.t.size)
-        else:
-            y0 = self._start(par, at_t0, gam[0, : 3 * self.a])
-            gform = gam[:, : (self.form.gamma_order + 1) * self.a]
-            sv = _view(self.form, par, lambda tt: jets(tt, self.form.gamma_order), self.mod)
-            try:
-                Y, stats = self.integ.integrate(sv, self.t, y0, gform)
-            except IntegrationFailure as failure:
-                if failure.status is Status.CONDITION_FAILED and not self.err_names:
-                    # as solve does: the exact solution up to there tells an infeasible path from a Newton jump
-                    n = int(np.searchsorted(self.t, failure.time)) + 1
-                    block.integrate(fv, self.t[:n], y0f, gflat[:n], what="flat reference (13a)-(13d)")
-                raise
-            if self._columns_only:
-                vals = {n: Y[:, i] for i, n in enumerate(self.form.variable_names)}
-            else:
-                vals = sv.named(Y, gform)
+        moved = not np.array_equal(start, self.g0)
+        problem = case(self.problem, par, None if reference is self.problem.reference else reference, self.origin if moved else None)
+        sol = _integrate_on(problem, self.integ, self.form_name, self.t)  # what solve runs
         for n in self.keep:
-            v = vals[n]
+            v = sol[n]
             if not np.all(np.isfinite(v)):
                 i = int(np.flatnonzero(~np.isfinite(v))[0])
                 raise _CaseFailure("nonfinite", f"{n} is not finite at t = {self.t[i]:.6g} s; reduce dt")
             out[n][k] = v
-        for n in self.err_names:
-            errs[n][k] = float(np.max(np.abs(vals[n] - ref[n])))
-        return stats
-
-    def _flat_start(self, fv, par, g0):
-        """The flat form at t0 for the case: continued from the problem's own
-        start along a straight path of the jets at t0 (so that Newton's
-        method stays on the problem's branch)."""
-        base = self.base_jets[0, : g0.size]
-        if np.array_equal(base, g0):  # the problem's own start: as solve computes it
-            Y, _ = BlockSolve().integrate(fv, self.t[:1], self.guess, g0[None, :], what="flat form (13a)-(13d) at t0")
-            return Y[0], True
-        w = np.linspace(0.0, 1.0, START_PATH)
-        path = base[None, :] * (1 - w[:, None]) + g0[None, :] * w[:, None]
-        path[-1] = g0
-        Y, _ = BlockSolve().integrate(fv, w, self.y_base, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
-        return Y[-1], False
-
-    def _start(self, par, vals, jets0) -> np.ndarray:
-        """The consistent start of the form from the flat solution at t0
-        (``vals`` by name, shape (1,)) and the jets there."""
-        if self._minimal:  # Gauss-Newton on the coordinate map, with the case's parameters
-            return self.form.y_from_state(self._state(par, vals, jets0))
-        if self._plan is None:
-            self._plan = self._start_plan(par, vals, jets0)
-        names, cols = self._plan
-        flat = np.array([vals[n][0] for n in names]) if names else np.zeros(0)
-        src = np.concatenate([flat, jets0])
-        return src[cols]
-
-    def _start_plan(self, par, vals, jets0):
-        """Where each unknown of the start comes from, found once by running
-        :func:`~servodae.reference.state_from` on distinct tags: a flat
-        quantity or a jet."""
-        names = sorted(vals)
-        tags = {n: np.array([float(i + 1)]) for i, n in enumerate(names)}
-        jtags = float(len(names) + 1) + np.arange(jets0.size, dtype=float)
-        y = self.form.y_from_state(self._state(par, tags, jtags))
-        src = np.concatenate([[float(i + 1) for i in range(len(names))], jtags])
-        cols = np.array([int(np.flatnonzero(src == v)[0]) for v in y])
-        return names, cols
-
-    def _state(self, par, vals, jets0):
-        """Consistent values at t0 (:func:`servodae.reference.state_from` for the case's parameters)."""
-        from ..reference import state_from
-
-        problem = self.problem
-        if self._minimal:
-            problem = copy.copy(problem)
-            problem.params = dict(zip(problem.param_symbols, map(float, par)))
-            st = state_from(problem, vals, jets0)
-        elif isinstance(problem, CraneProblem) and problem.minimal is not None:
-            # the minimal coordinates are not unknowns of this form: skip their Gauss-Newton
-            bare = copy.copy(problem)
-            bare.minimal = None
-            st = state_from(bare, vals, jets0)
-        else:
-            st = state_from(problem, vals, jets0)
-        return st
+        if self.err_names:
+            ref = sol.reference() if sol.method.kind == "algebraic" else sol._exact(self.t)
+            for n in self.err_names:
+                errs[n][k] = float(np.max(np.abs(sol[n] - ref[n])))
+        return sol.stats
 
 
 class _CaseFailure(Exception):

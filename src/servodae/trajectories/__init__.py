@@ -38,13 +38,14 @@ The defaults (``rest_order`` 4 of the seed's profiles, ``continuity=4``,
 
 from .base import ANALYTIC, Trajectory
 from .polynomial import PiecewisePolynomial
-from .profiles import poly9_profile, rest_to_rest, smoothstep_profile, three_phase_profile
+from .profiles import RestToRest, poly9_profile, rest_to_rest, smoothstep_profile, three_phase_profile
 from .samples import from_samples
 from .waypoints import derivative_path, waypoint_path
 
 __all__ = [
     "ANALYTIC",
     "PiecewisePolynomial",
+    "RestToRest",
     "Trajectory",
     "derivative_path",
     "from_samples",

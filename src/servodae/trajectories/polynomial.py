@@ -119,7 +119,33 @@ class PiecewisePolynomial(Trajectory):
         for _ in range(self.degree):
             prev = self._derivs[-1]
             self._derivs.append(prev[..., 1:] * np.arange(1, prev.shape[-1]))
-        self._measure_smoothness(np.diff(breaks) if resolution is None else resolution)
+        for k in _MEASURED:
+            self.__dict__.pop("_m" + k, None)
+        self._measure_at = np.diff(breaks) if resolution is None else resolution
+
+    # Smoothness and rest orders are measured when first asked for: a sweep
+    # over maneuvers makes a path per case and never asks.
+    def _measured(name: str):  # noqa: N805 - a property factory in the class body
+        def get(self):
+            if "_m" + name not in self.__dict__:
+                self._measure_smoothness(self._measure_at)
+            return self.__dict__["_m" + name]
+
+        def put(self, value):
+            self.__dict__["_m" + name] = value
+
+        return property(get, put)
+
+    smoothness = _measured("smoothness")
+    rest_start = _measured("rest_start")
+    rest_end = _measured("rest_end")
+    _jump = _measured("_jump")
+    del _measured
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_last_jets", None)  # a cache of the last grid's jets
+        return state
 
     def jets(self, t: ArrayLike, order: int = 4) -> NDArray[np.float64]:
         """As :meth:`Trajectory.jets`; inside ``[t0, tf]`` a compiled Horner
@@ -132,6 +158,13 @@ class PiecewisePolynomial(Trajectory):
         times = np.atleast_1d(np.asarray(t, dtype=float))
         if times.ndim != 1 or times.size == 0 or not (times.min() >= self.t0 and times.max() <= self.tf):
             return super().jets(t, order)
+        # one solve asks for the jets of the same grid several times (the
+        # method's form, the exact inverse on the grid, at several orders):
+        # the last grid's jets are kept, and a lower order is their first columns
+        key = (times.size, times.tobytes()) if times.size > 1 else None
+        last = self.__dict__.get("_last_jets")
+        if key is not None and last is not None and last[0] == key and last[1] >= order:
+            return last[2][:, : (order + 1) * self.dim].copy()
         if getattr(self, "_packed", None) is None:
             # packed[k, p, j*dim + i]: coefficient of x**p in the j-th derivative of
             # component i on piece k, so that one power p updates all derivatives
@@ -150,6 +183,8 @@ class PiecewisePolynomial(Trajectory):
             runtime.pp_jets(lib, self._breaks, self._packed, np.ascontiguousarray(times), min(order, self.degree), self.dim, out)
         else:
             _pp_kernel(times.size)(self._breaks, self._packed, times, min(order, self.degree), self.dim, out)
+        if key is not None and times.size <= _KEEP_JETS:
+            self._last_jets = (key, order, out.copy())
         return out
 
     @classmethod
@@ -380,6 +415,11 @@ class PiecewisePolynomial(Trajectory):
             f"pieces={self._breaks.size - 1}, degree={self.degree}, smoothness={self.smoothness})"
         )
 
+
+_MEASURED = ("smoothness", "rest_start", "rest_end", "_jump")
+
+#: Grids up to this many points keep their jets (:meth:`PiecewisePolynomial.jets`).
+_KEEP_JETS = 100_000
 
 _PP: dict = {}
 _prange = range  # numba.prange once the kernels are compiled

@@ -40,7 +40,7 @@ from ..errors import ParameterError
 from .base import _as_vector, _check_interval, _check_order
 from .polynomial import PiecewisePolynomial, _chebyshev_cuts
 
-__all__ = ["poly9_profile", "rest_to_rest", "smoothstep_profile", "three_phase_profile"]
+__all__ = ["RestToRest", "poly9_profile", "rest_to_rest", "smoothstep_profile", "three_phase_profile"]
 
 
 def _smoothstep_coefficients(k: int) -> tuple[int, ...]:
@@ -297,6 +297,59 @@ def three_phase_profile(
 _PROFILES = ("poly9", "smoothstep", "three_phase")
 
 
+#: Profiles by (profile, t0, tf, tau0, rest_order): built in exact rational
+#: arithmetic, they cost milliseconds, and a sweep over maneuvers moves one
+#: profile to every case's end points.
+_PROFILES_MADE: dict = {}
+
+
+def _profile(profile: str, t0: float, tf: float, tau0, rest_order) -> PiecewisePolynomial:
+    key = (profile, float(t0), float(tf), None if tau0 is None else float(tau0), rest_order)
+    s = _PROFILES_MADE.get(key)
+    if s is None:
+        if profile == "three_phase":
+            s = three_phase_profile(t0, tf, tau0, rest_order)
+        elif rest_order is None:
+            s = poly9_profile(t0, tf)
+        else:
+            s = smoothstep_profile(rest_order, t0, tf)
+        if len(_PROFILES_MADE) >= 64:
+            _PROFILES_MADE.pop(next(iter(_PROFILES_MADE)))
+        _PROFILES_MADE[key] = s
+    return s
+
+
+class RestToRest(PiecewisePolynomial):
+    """The path of :func:`rest_to_rest`, which keeps how it was made: its
+    end points :attr:`start`, :attr:`end` and the profile's settings.
+
+    :meth:`moved` gives the same maneuver between other end points by the
+    same function, so a sweep over maneuvers solves exactly the reference
+    that a problem built for those end points has (a catalogue factory's
+    ``start=``, ``end=``), not a second construction of it.
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    settings: dict
+
+    def moved(self, start: ArrayLike | None = None, end: ArrayLike | None = None) -> "RestToRest":
+        """:func:`rest_to_rest` with the same times and profile from ``start``
+        to ``end`` (default: this path's).
+
+        Examples
+        --------
+        >>> path = rest_to_rest([0.0, -4.0], [5.0, -1.0], 0.0, 3.0)
+        >>> other = path.moved(end=[2.0, -1.0])
+        >>> bool(np.array_equal(other.coefficients, rest_to_rest([0.0, -4.0], [2.0, -1.0], 0.0, 3.0).coefficients))
+        True
+        """
+        return rest_to_rest(self.start if start is None else start, self.end if end is None else end, self.t0, self.tf, **self.settings)
+
+    def __repr__(self) -> str:
+        return super().__repr__().replace("PiecewisePolynomial(", f"RestToRest({self.settings['profile']}, ", 1)
+
+
 def rest_to_rest(
     start: ArrayLike,
     end: ArrayLike,
@@ -335,9 +388,11 @@ def rest_to_rest(
 
     Returns
     -------
-    PiecewisePolynomial
-        Path of dimension ``dim``, ``rest_start = rest_end >= k``; held at its
-        end values outside ``[t0, tf]`` up to derivative order k.
+    RestToRest
+        A :class:`PiecewisePolynomial` of dimension ``dim``, ``rest_start =
+        rest_end >= k``; held at its end values outside ``[t0, tf]`` up to
+        derivative order k; :meth:`RestToRest.moved` makes the same maneuver
+        between other end points.
 
     Raises
     ------
@@ -375,14 +430,9 @@ def rest_to_rest(
                 "rest_order must be at least 1 for a rest-to-rest maneuver "
                 "(use the relative degree of the servo constraints)"
             )
-    if profile == "three_phase":
-        s = three_phase_profile(t0, tf, tau0, rest_order)
-    elif tau0 is not None:
+    if tau0 is not None and profile != "three_phase":
         raise ParameterError(f"tau0 applies only to profile='three_phase'; drop it for {profile!r}")
-    elif rest_order is None:
-        s = poly9_profile(t0, tf)
-    else:
-        s = smoothstep_profile(rest_order, t0, tf)
+    s = _profile(profile, t0, tf, tau0, rest_order)
     # gamma = g0 + (gf - g0) s where s < 1/2 at the start of a piece, else
     # gf - (gf - g0) (1 - s): each piece relative to its nearer end, so that
     # near the end gamma - gf is not the round-off of 1 - s times |gf - g0|
@@ -395,4 +445,7 @@ def rest_to_rest(
     coefs[late] = -s._complement[late]
     coefs = coefs * (gf - g0)[None, :, None]
     coefs[:, :, 0] += np.where(late[:, None], gf[None, :], g0[None, :])
-    return PiecewisePolynomial(s.breakpoints, coefs, exact=True)
+    path = RestToRest(s.breakpoints, coefs, exact=True)
+    path.start, path.end = g0.copy(), gf.copy()
+    path.settings = dict(profile=profile, tau0=tau0, rest_order=rest_order)
+    return path

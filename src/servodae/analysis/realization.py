@@ -89,7 +89,7 @@ def _servo_blocks(problem):
         M = D.T * problem.M.xreplace(dict(zip(problem.q, phi))) * D
         return list(mu), M, D.T * BT.xreplace(dict(zip(problem.q, phi))), D[k:, :], None
     # null-space basis N of G: q' = N w; P = S N (N^T M N)^-1 N^T B^T does not depend on the basis
-    N = null_space_basis(problem.G, sample_point(problem, problem.q))
+    N = null_space_basis(problem.G, sample_point(problem, problem.q), fixed=problem.params)
     S = sp.Matrix.hstack(sp.zeros(problem.a, k), sp.eye(problem.a)) * N
     return list(problem.q), N.T * problem.M * N, N.T * BT, S, problem.g
 

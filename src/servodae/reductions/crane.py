@@ -115,7 +115,7 @@ def _crane_blocks(crane: CraneProblem) -> dict:
     G2 = crane.G2.xreplace(sub)
     f2 = crane.f2.xreplace(sub)
     rhs = f2 - crane.M2 * gam[2]
-    P2 = null_space_basis(G2, sample_point(crane, crane.p))
+    P2 = null_space_basis(G2, sample_point(crane, crane.p), fixed=crane.params)
     z_bar = (P2.T * rhs).applyfunc(sp.expand)
     h_bar = sp.Matrix.vstack(crane.g.xreplace(sub).applyfunc(sp.expand), z_bar)
     p = sp.Matrix(crane.p)

@@ -35,6 +35,7 @@ import sympy as sp
 from ..symbolic import DAE, Equation
 from ..errors import ModelError, SplitError
 from ..symbolic import derivative, diff_t, symbol, tidy
+from .generic import block_is_generic, evaluate, generic_points, generic_rank, scaled_pivots
 
 __all__ = ["extend", "pivot_columns", "pivot_split", "sample_point", "null_space_basis", "rows", "roles"]
 
@@ -88,24 +89,62 @@ def pivot_columns(A: np.ndarray, rtol: float = 1e-10) -> tuple[list[int], int]:
     return sorted(chosen), len(chosen)
 
 
-def pivot_split(C: sp.Matrix, q: Sequence[sp.Symbol], point: dict, what: str) -> list[int]:
+def pivot_split(C: sp.Matrix, q: Sequence[sp.Symbol], point: dict, what: str, fixed=()) -> list[int]:
     """Columns of ``C`` forming a nonsingular block (Remark 1).
 
-    Gaussian elimination with complete pivoting on ``C`` evaluated at
-    ``point``; returns the chosen column indices in their original order.
+    The rank of ``C`` is its generic rank (:func:`.generic.generic_rank`:
+    the largest at random points near ``point``, rows and columns scaled),
+    so that an operating point where ``C`` happens to be singular does not
+    decide it, nor the units of a model.  The columns are those of complete
+    pivoting on ``C`` at ``point`` (the initial guess: a block that is well
+    conditioned where the motion starts), if that block is nonsingular at
+    every random point; else of complete pivoting on the equilibrated ``C``
+    at ``point``, then at the random points, the first whose block is
+    nonsingular at all of them.
+
+    Parameters
+    ----------
+    C : Matrix, shape (k, n)
+    q : sequence of Symbol
+        The coordinates (named in messages).
+    point : dict
+        The operating point: a value for every symbol of ``C``.
+    what : str
+        What ``C`` is, for messages.
+    fixed : iterable of Symbol
+        Symbols held at their value in ``point`` at the random points
+        (the problem's parameters).
+
+    Returns
+    -------
+    list of int
+        The chosen column indices in their original order.
     """
-    A = np.array(C.subs(point).evalf(), dtype=float)
-    k, n = A.shape
+    k, n = C.shape
     if k > n:
         raise SplitError(f"{what}: {k} constraints for only {n} coordinates")
-    chosen, rank = pivot_columns(A)
+    pts = generic_points(point, fixed, extra=C.free_symbols)
+    rank, _ = generic_rank(C, pts)
     if rank < k:
         raise SplitError(
-            f"{what} has rank {rank} < {k} at {({str(s): round(v, 6) for s, v in point.items() if s in q})}: "
-            "no split of the coordinates gives a nonsingular block (condition (16)); check the constraints, "
-            "or pass another initial_guess"
+            f"{what} has rank {rank} < {k} at {len(pts)} random points near "
+            f"{({str(s): round(v, 6) for s, v in point.items() if s in q})} (rows and columns scaled): "
+            "no split of the coordinates gives a nonsingular block (condition (16)); check the constraints"
         )
-    return chosen
+    # first the unscaled pivots at the operating point (the choice servodae
+    # has always made: the catalogue's forms stay the same), then scaled ones
+    candidates = [lambda: pivot_columns(np.array(C.subs(point).evalf(), dtype=float))]
+    candidates += [lambda pt=pt: scaled_pivots(evaluate(C, pt)) for pt in [point] + pts]
+    for candidate in candidates:
+        try:
+            chosen, r = candidate()
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            continue  # not finite at the operating point
+        if r == k and block_is_generic(C[:, chosen], pts):
+            return chosen
+    raise SplitError(  # pragma: no cover - a generic rank k has a generic nonsingular block
+        f"{what}: no block of {k} columns is nonsingular at every random point (condition (16))"
+    )
 
 
 def extend(
@@ -155,14 +194,16 @@ def extend(
     q = list(dae.q)
     C = c.jacobian(sp.Matrix(q))
     if split is None:
-        cols = pivot_split(C, q, sample_point(prob, q), f"Jacobian of {', '.join(constraints)} w.r.t. ({', '.join(map(str, q))})")
+        cols = pivot_split(
+            C, q, sample_point(prob, q), f"Jacobian of {', '.join(constraints)} w.r.t. ({', '.join(map(str, q))})", fixed=prob.params
+        )
         q2 = [q[i] for i in cols]
     else:
         q2 = list(split)
         if set(q2) - set(q) or len(q2) != c.shape[0]:
             raise SplitError(f"split {q2} must be {c.shape[0]} of the differential coordinates {q}")
-        A = np.array(c.jacobian(sp.Matrix(q2)).subs(sample_point(prob, q)).evalf(), dtype=float)
-        if np.linalg.matrix_rank(A) < len(q2):
+        block = c.jacobian(sp.Matrix(q2))
+        if not block_is_generic(block, generic_points(sample_point(prob, q), prob.params, extra=block.free_symbols)):
             raise SplitError(f"the block of the Jacobian of {list(constraints)} for the split {q2} is singular (condition (16))")
     tdep = set(q) | set(prob.gamma)
     c1 = c.applyfunc(lambda e: _diff_t(e, frozenset(tdep)))
@@ -211,16 +252,18 @@ def roles(problem) -> dict:
     return r
 
 
-def null_space_basis(G2: sp.Matrix, point: dict) -> sp.Matrix:
+def null_space_basis(G2: sp.Matrix, point: dict, fixed=()) -> sp.Matrix:
     """A fraction-free basis ``P2`` of the null space of ``G2`` (5).
 
     With pivot columns ``b`` chosen at ``point`` (largest entries) and free
     columns ``f``, ``P2[f] = -det(G2_b) I`` and ``P2[b] = adj(G2_b) G2_f``;
     then ``G2 P2 = -det G2_f + G2_b adj(G2_b) G2_f = 0``.  For the cranes this
     reproduces the seed's choice, e.g. ``P2 = [-z_d, x_d - s]`` (Sect. 6.1).
+    The pivots by :func:`pivot_split` (generic rank; ``fixed``: the
+    symbols, the parameters, held at their values in ``point``).
     """
     m, a = G2.shape
-    cols = pivot_split(G2, [s for s in point if s in G2.free_symbols], point, "G2 = dg/dx (Assumption 1 needs full rank m)")
+    cols = pivot_split(G2, [s for s in point if s in G2.free_symbols], point, "G2 = dg/dx (Assumption 1 needs full rank m)", fixed)
     free = [j for j in range(a) if j not in cols]
     Gb = G2[:, cols]
     Gf = G2[:, free]

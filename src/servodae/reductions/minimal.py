@@ -30,7 +30,7 @@ def minimal_split(servo: ServoProblem, split) -> list:
     if split is not None:
         return list(split)
     C = servo.S
-    cols = pivot_split(C, servo.mu, sample_point(servo, servo.mu), "D phi2 (condition (16))")
+    cols = pivot_split(C, servo.mu, sample_point(servo, servo.mu), "D phi2 (condition (16))", fixed=servo.params)
     return [servo.mu[i] for i in cols]
 
 

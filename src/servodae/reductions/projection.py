@@ -70,7 +70,6 @@ from __future__ import annotations
 from functools import reduce
 from typing import Sequence
 
-import numpy as np
 import sympy as sp
 
 from ..symbolic import DAE, Equation
@@ -79,6 +78,7 @@ from ..symbolic import derivative, diff_t
 from ..symbolic.jets import trig_cancel
 from ..problems import ServoProblem
 from .extension import pivot_split, sample_point
+from .generic import block_is_generic, generic_points
 from .minimal import minimal_split as _minimal_split
 
 __all__ = ["projection_blocks", "projection_form"]
@@ -122,10 +122,9 @@ def _check_split(servo: ServoProblem, mu2: Sequence[sp.Symbol]) -> None:
             f"split {[str(s) for s in mu2]} must be {servo.a} distinct minimal coordinates out of {[s.name for s in mu]} (condition (16))"
         )
     C2 = servo.S[:, [mu.index(s) for s in mu2]]
-    A = np.array(C2.subs(sample_point(servo, mu)).evalf(), dtype=float)
-    if np.linalg.matrix_rank(A) < servo.a:
+    if not block_is_generic(C2, generic_points(sample_point(servo, mu), servo.params, extra=C2.free_symbols)):
         raise SplitError(
-            f"D2 phi2 is singular for the split mu2 = {[str(s) for s in mu2]} at the initial guess (condition (16)); "
+            f"D2 phi2 is singular for the split mu2 = {[str(s) for s in mu2]} at random points (condition (16)); "
             "choose other coordinates mu2 or pass split=None to pivot (Remark 1)"
         )
 
@@ -180,7 +179,9 @@ def _blocks(servo: ServoProblem, mu2: list) -> dict:
         D[i, :] = D12[r, :]
     MD = (servo.M * D).applyfunc(trig_cancel)
     A = MD.T
-    pivots = pivot_split(A, mu, sample_point(servo, mu), "(M D)^T (the projected mass matrix D^T M D must be nonsingular)")
+    pivots = pivot_split(
+        A, mu, sample_point(servo, mu), "(M D)^T (the projected mass matrix D^T M D must be nonsingular)", fixed=servo.params
+    )
     L = _null_space(A, pivots).T
     C2 = C[:, i2]
     return dict(

@@ -34,9 +34,13 @@ lowers the index by two, so round ``k`` of ``R`` rounds has index
 coordinates stay differential at the end, the index-1 form keeps internal
 dynamics (Remark 6).
 
-The structure (which hidden constraint, which pivots) is decided at sample
-points; generic rank deficiencies of ``J`` are found, a rank drop only on
-the constraint manifold is not.  The approach is the classical structure
+The structure (the rank of ``J``, which hidden constraint, which pivots) is
+decided at generic points (:mod:`.generic`: random coordinates, velocities
+and reference derivatives, rows and columns scaled; the largest rank of
+Kunkel and Mehrmann's generic-rank argument), not at the initial guess
+alone; the choices at the initial guess are kept where they hold at the
+random points too.  The random points are not on the constraint manifold: a
+rank drop only there is not found.  The approach is the classical structure
 algorithm (Silverman 1969) carried out with the dummy variables of minimal
 extension (Kunkel & Mehrmann, *Differential-Algebraic Equations*, 2006,
 Sect. 6; Altmann & Heiland, "Simulation of multibody systems with servo
@@ -45,6 +49,8 @@ constraints through optimal control", Multibody Syst. Dyn. 40, 2017).
 
 from __future__ import annotations
 
+import itertools
+import math
 import re
 
 import numpy as np
@@ -56,14 +62,10 @@ from ..symbolic import DAE, Equation, derivative, tidy
 from ..symbolic.jets import expand, trig_normal
 from ..symbolic.store import stored
 from .extension import _tilde, extend, pivot_columns, roles as _roles, sample_point
+from .generic import RTOL, block_is_generic, equilibrate, evaluate, generic_points, generic_rank, magnitude, scaled_pivots, scaled_rank
 from .minimal import minimal_form, minimal_index5_form, minimal_split
 
 __all__ = ["servo_forms", "servo_index3_form", "servo_exact_form"]
-
-#: Relative size below which a pivot, a singular value or a derivative
-#: counts as zero at the sample points.
-_RTOL = 1e-9
-
 
 def servo_forms(servo: ServoProblem) -> list[DAE]:
     """All forms of ``servo`` from the unreduced one to index 1, with their true index.
@@ -101,10 +103,6 @@ def _points(servo: ServoProblem, symbols, count: int = 2) -> list[dict]:
                 pt[s] = float(rng.uniform(0.4, 1.3))
         pts.append(pt)
     return pts
-
-
-def _num(expr_or_mat, pt: dict) -> np.ndarray:
-    return np.array(sp.sympify(expr_or_mat).xreplace(pt).evalf(), dtype=float)
 
 
 def _rounds(servo: ServoProblem) -> list[DAE]:
@@ -157,7 +155,16 @@ def _rounds(servo: ServoProblem) -> list[DAE]:
 
 def _hidden_constraint(servo: ServoProblem, dae: DAE, rnd: int):
     """``[(row, h), ...]``: the hidden position-level constraints of ``dae``
-    and the equations of motion they replace; empty when ``dae`` has index 1."""
+    and the equations of motion they replace; empty when ``dae`` has index 1.
+
+    The rank of ``J`` is its generic rank (:mod:`.generic`: the largest at
+    random points near the operating point, rows and columns scaled): at
+    the operating point alone -- the load at rest below the trolley -- a
+    double pendulum's ``J`` loses rank and two hidden constraints would be
+    taken for one round's.  The combinations are chosen at the operating
+    point when its rank is the generic one and each combination is a
+    dependency at every random point too, else at a random point.
+    """
     tildes = [s for s in dae.z if dae.roles.get(s) == "dummy" and s in {_tilde(m) for m in servo.mu}]
     top = [derivative(s, 2) for s in dae.q] + tildes + list(servo.u)
     velocity = [derivative(s) for s in dae.q] + [s for s in dae.z if dae.roles.get(s) == "dummy" and s not in tildes]
@@ -167,34 +174,63 @@ def _hidden_constraint(servo: ServoProblem, dae: DAE, rnd: int):
     J = rows.jacobian(sp.Matrix(top))
     allsyms = sorted(J.free_symbols | rows.free_symbols, key=str)
     pts = _points(servo, allsyms)
-    Jn = _num(J, pts[0])
-    sv = np.linalg.svd(Jn, compute_uv=False)
-    rank = int(np.sum(sv > _RTOL * max(sv.max(initial=0.0), 1e-300)))
-    if rank == Jn.shape[0]:
+    gpts = generic_points(pts[0], servo.params, seed=rnd)
+    rank, _ = generic_rank(J, gpts)
+    if rank == J.rows:
         return []
-    # a numeric basis of the left null space; pivot rows D among the equations of motion
-    _, sv_all, Vt = np.linalg.svd(Jn.T)
-    nu = Jn.shape[0] - rank
-    N = Vt[-nu:].T  # (rows, nu), N^T J = 0
+    nu = J.rows - rank
     motion = [k for k in range(len(idx)) if dae.equations[idx[k]].label in ("(21a)", "(21b)", "(23a)")]
     if len(motion) < nu:
         raise ModelError(
             f"{servo.name}: the constraints and their derivatives are dependent (round {rnd}); "
             "the servo constraints s(mu) = gamma must be independent (check the outputs s)"
         )
-    D = [motion[i] for i in _pivot_columns(N[motion, :].T)]
-    W = N @ np.linalg.inv(N[D, :])  # column j: 1 at D[j], 0 at the other pivots
+    every = list(range(J.cols))
+    # first the choice at the operating point without scaling (what servodae
+    # always took: the catalogue's forms stay the same), then scaled ones
+    for base, scaled in [(pts[0], False), (pts[0], True)] + [(pt, True) for pt in gpts]:
+        Jn = evaluate(J, base) if scaled else np.array(J.xreplace(base).evalf(), dtype=float)
+        if scaled_rank(Jn) != rank:
+            continue  # a non-generic point: it would show more dependencies than there are
+        choice = _dependencies(Jn, motion, nu, scaled)
+        if choice and all(
+            block_is_generic(J.extract(b, every), gpts, len(b)) and block_is_generic(J.extract(b + [d], every), gpts, len(b)) for d, b in choice
+        ):
+            break
+    else:  # pragma: no cover - a generic rank is attained at a generic point
+        raise ModelError(f"{servo.name}: no combination of the equations of round {rnd} is free of the accelerations at random points")
     found = []
-    for j, d in enumerate(D):
-        b = [k for k in range(len(idx)) if k not in D and abs(W[k, j]) > 1e-8 * np.max(np.abs(W[:, j]))]
-        found.append((dae.equations[idx[d]].row, _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx)))
+    for d, b in choice:
+        found.append((dae.equations[idx[d]].row, _combination(servo, dae, rnd, J, rows, top, velocity, gpts, Jn, d, b, idx)))
     return found
+
+
+def _dependencies(Jn: np.ndarray, motion: list[int], nu: int, scaled: bool = True):
+    """``[(d, b), ...]``: ``nu`` rows ``d`` among the equations of motion and
+    the rows ``b`` each depends on, from a left null basis of ``Jn``
+    (``scaled``: of the equilibrated ``Jn``, weights compared in scaled
+    rows); ``None`` if the null basis does not pivot on the equations of
+    motion."""
+    Js = equilibrate(Jn)[0] if scaled else Jn
+    _, _, Vt = np.linalg.svd(Js.T)
+    N = Vt[Js.shape[0] - nu :].T  # (rows, nu), N^T Js = 0
+    # the weights are compared as they are: scaling them would blow a weight of round-off up to one
+    cols, r = pivot_columns(N[motion, :].T, RTOL)
+    if r < nu:
+        return None
+    D = [motion[i] for i in cols]
+    W = N @ np.linalg.inv(N[D, :])  # column j: 1 at D[j], 0 at the other pivots
+    out = []
+    for j, d in enumerate(D):
+        b = [k for k in range(Jn.shape[0]) if k not in D and abs(W[k, j]) > 1e-8 * np.max(np.abs(W[:, j]))]
+        out.append((d, b))
+    return out
 
 
 def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) -> sp.Expr:
     """The fraction-free combination of row ``d`` with rows ``b`` free of the top-level unknowns."""
     if b:
-        cols = _pivot_columns(Jn[b, :])
+        cols = _block_columns(J, b, Jn, pts)
         Jb = J.extract(b, cols)
         Jd = J.extract([d], cols)
         det = expand(Jb.det(method="berkowitz"))
@@ -212,11 +248,13 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
         # constraints, so that what is left depends on the differential
         # velocities only where the constraint is truly on velocity level
         h = _eliminate_hats(dae, h, velocity)
-    # velocity terms must cancel identically: compare with all velocities zeroed
+    # velocity terms must cancel identically: their sum at random points is
+    # round-off of the sum of their sizes (no absolute floor: units free)
     hv0 = h.xreplace({s: 0 for s in velocity})
+    rest = expand(h - hv0)
     for pt in pts:
-        scale = abs(float(_num(h, pt))) + abs(float(_num(hv0, pt))) + 1.0
-        if abs(float(_num(h - hv0, pt))) > 1e-7 * scale:
+        value, size = magnitude(rest, _with(pt, rest))
+        if abs(value) > 1e-7 * size:
             raise ModelError(
                 f"{servo.name}: round {rnd} of minimal extension finds a hidden constraint on velocity level "
                 f"(from the equation of motion for {dae.equations[idx[d]].row}); servodae extends position-level constraints only"
@@ -225,6 +263,63 @@ def _combination(servo, dae, rnd, J, rows, top, velocity, pts, Jn, d, b, idx) ->
     if h == 0:  # pragma: no cover - a zero combination means a dependent system
         raise ModelError(f"{servo.name}: the equations of motion are dependent (round {rnd})")
     return h
+
+
+def _with(pt: dict, expr) -> dict:
+    """``pt`` with values of size one for the symbols of ``expr`` it lacks (dummies eliminated above)."""
+    missing = sorted(sp.sympify(expr).free_symbols - set(pt), key=str)
+    if not missing:
+        return pt
+    rng = np.random.default_rng(len(missing))
+    return {**pt, **{s: float(rng.uniform(0.3, 1.0)) for s in missing}}
+
+
+def _block_columns(J: sp.Matrix, b: list[int], Jn: np.ndarray, pts: list[dict]) -> list[int]:
+    """Columns of a block of rows ``b`` of ``J`` nonsingular at every random
+    point: complete pivoting on the equilibrated rows at the chosen point,
+    else at the random points."""
+    candidates = [pivot_columns(Jn[b, :], RTOL), scaled_pivots(Jn[b, :])]  # unscaled first: the forms of before
+    candidates += [scaled_pivots(evaluate(J.extract(b, list(range(J.cols))), pt)) for pt in pts]
+    for cols, rank in candidates:
+        if rank == len(b) and block_is_generic(J.extract(b, cols), pts):
+            return _atomic_determinant(J, b, cols, pts)
+    raise ModelError("singular block in the hidden-constraint combination")  # pragma: no cover - checked by the caller
+
+
+def _atomic_determinant(J: sp.Matrix, b: list[int], cols: list[int], pts: list[dict]) -> list[int]:
+    """``cols``, or columns whose block of rows ``b`` has a determinant of
+    atomic factors (symbols, sines, cosines) when that of ``cols`` has a
+    compound one and such a block exists.
+
+    The multiplier ``det J_b`` of the combination can bring a factor into
+    the hidden constraint that :func:`_without_factors_of` cannot take out:
+    the double pendulum's ``cos(phi1 - phi2) = cos cos + sin sin`` is a
+    factor of no polynomial normal form in the sines and cosines (with
+    ``L2 = 1.5`` the pivots at rest pick that block, and the next extension
+    of the degenerate constraint finds no further hidden constraint); an
+    atomic factor (``l``, ``sin(phi2)``) always comes out.
+    """
+    if _atomic(J.extract(b, cols)):
+        return cols
+    k = len(b)
+    if math.comb(J.cols, k) > 120:
+        return cols
+    for alt in itertools.combinations(range(J.cols), k):
+        block = J.extract(b, list(alt))
+        if _atomic(block) and block_is_generic(block, pts):
+            return list(alt)
+    return cols
+
+
+def _atomic(block: sp.Matrix) -> bool:
+    det = trig_normal(block.det(method="berkowitz"), lower=sp.cos)
+    if det == 0:
+        return False
+    try:
+        _, factors = sp.factor_list(det)
+    except sp.PolynomialError:  # pragma: no cover - not polynomial in any generators
+        return False
+    return all(f.is_Symbol or (isinstance(f, (sp.sin, sp.cos)) and f.args[0].is_Symbol) for f, _ in factors)
 
 
 def _eliminate_hats(dae: DAE, h: sp.Expr, velocity) -> sp.Expr:
@@ -262,20 +357,24 @@ def _without_factors_of(h: sp.Expr, det: sp.Expr) -> sp.Expr:
     """
     if det.is_number:
         return h
-    h, det = trig_normal(h, lower=sp.cos), trig_normal(det, lower=sp.cos)  # cos^k through sin
+    out, removed = _strip(h, det, sp.cos)  # cos^k through sin
+    # a factor such as cos(phi1 - phi2) = cos cos + sin sin of the double
+    # pendulum's rope angles shows in only one of the two normal forms
+    # (L2 = 1.5 with the other: a constraint degenerate where the ropes are
+    # perpendicular, whose next extension finds no further hidden constraint)
+    alt, more = _strip(h, det, sp.sin)
+    return alt if more > removed else out
+
+
+def _strip(h: sp.Expr, det: sp.Expr, lower) -> tuple[sp.Expr, int]:
+    """``h`` in the trigonometric normal form of ``lower`` without the factors of ``det``, and the degree removed."""
+    h, det = trig_normal(h, lower=lower), trig_normal(det, lower=lower)
     try:
         _, dfac = sp.factor_list(det)
         coeff, hfac = sp.factor_list(h)
     except sp.PolynomialError:  # pragma: no cover - not polynomial in any generators
-        return h
+        return h, 0
     spurious = {expand(f) for f, _ in dfac} | {expand(-f) for f, _ in dfac}
     kept = [f**k for f, k in hfac if expand(f) not in spurious]
-    return expand(coeff * sp.Mul(*kept)) if kept else h
-
-
-def _pivot_columns(A: np.ndarray) -> list[int]:
-    """Columns of a full-row-rank numeric block (complete pivoting)."""
-    cols, rank = pivot_columns(A, _RTOL)
-    if rank < A.shape[0]:
-        raise ModelError("singular block in the hidden-constraint combination")
-    return cols
+    removed = sum(sp.Poly(f).total_degree() * k for f, k in hfac if expand(f) in spurious)
+    return (expand(coeff * sp.Mul(*kept)) if kept else h), removed

@@ -37,17 +37,26 @@ of differential components, ``HPOW`` the powers of ``h`` that scale the
 Newton increments (:func:`.kernels.newton_powers`).
 
 Status codes written to ``info[0]`` are the members of
-:class:`servodae.errors.Status` (0 success, 1 Newton failed, 2 an
-admissibility condition failed after the step, 3 singular Newton matrix, 4
-non-finite values); ``info[1]`` the step, ``info[2]`` the equation with the
-largest residual, ``info[3]`` the condition index; ``finfo[0]`` the residual
-norm, ``finfo[1]`` the last scaled increment.  They are decoded in one place,
+:class:`servodae.errors.Status`, read from it into the module constants
+below (Numba compiles them in as constants; the sealed copy's name carries
+their values, :func:`servodae.codegen.runtime.loops_source`); ``info[1]``
+the step, ``info[2]`` the equation with the largest residual, ``info[3]``
+the condition index; ``finfo[0]`` the residual norm, ``finfo[1]`` the last
+scaled increment.  They are decoded in one place,
 :func:`servodae.integrators.base.check_status`.
 """
 
 import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
+
+from servodae.errors import Status
+
+#: The codes a loop writes to ``info[0]`` (success is the caller's zero).
+NEWTON_FAILED = int(Status.NEWTON_FAILED)
+CONDITION_FAILED = int(Status.CONDITION_FAILED)
+SINGULAR = int(Status.SINGULAR)
+NONFINITE = int(Status.NONFINITE)
 
 _A1 = types.float64[::1]
 _A2 = types.float64[:, ::1]
@@ -217,7 +226,7 @@ def bdf_run(_newton, _adm, HPOW, ND, NCOND, alpha, h, hist, gam, par, tol, maxit
             stats[1] += 1
             stats[2] += 1
             if not _solve(A, d, N - NQ):
-                info[0] = 3
+                info[0] = SINGULAR
                 info[1] = n
                 info[2] = _worst(r)
                 finfo[0] = np.sqrt(np.sum(r * r))
@@ -243,7 +252,7 @@ def bdf_run(_newton, _adm, HPOW, ND, NCOND, alpha, h, hist, gam, par, tol, maxit
             for i in range(ND):
                 yp[i] = c0 * y[i] + base[i]
             _newton(_ptr(y), _ptr(yp), _ptr(gam[n]), _ptr(par), c0, _ptr(r), _ptr(A), _ptr(d))
-            info[0] = 1 if err == err else 4
+            info[0] = NEWTON_FAILED if err == err else NONFINITE
             info[1] = n
             info[2] = _worst(r)
             finfo[0] = np.sqrt(np.sum(r * r))
@@ -251,7 +260,7 @@ def bdf_run(_newton, _adm, HPOW, ND, NCOND, alpha, h, hist, gam, par, tol, maxit
             return
         c = _adm(_ptr(y), _ptr(gam[n]), _ptr(par), _ptr(vbuf))
         if c >= 0:
-            info[0] = 2
+            info[0] = CONDITION_FAILED
             info[1] = n
             info[3] = c
             return
@@ -316,7 +325,7 @@ def radau_run(_resjac, _adm, HPOW, ND, NCOND, h, y0, gam, par, W, cc, tol, maxit
                 d[i] = -R[i]
             stats[2] += 1
             if not _solve(A, d, M):
-                info[0] = 3
+                info[0] = SINGULAR
                 info[1] = n
                 info[2] = _worst(R) % N
                 finfo[0] = np.sqrt(np.sum(R * R))
@@ -336,7 +345,7 @@ def radau_run(_resjac, _adm, HPOW, ND, NCOND, h, y0, gam, par, W, cc, tol, maxit
                 break
             errp = err
         if not ok:
-            info[0] = 1 if err == err else 4
+            info[0] = NEWTON_FAILED if err == err else NONFINITE
             info[1] = n
             info[2] = _worst(R) % N
             finfo[0] = np.sqrt(np.sum(R * R))
@@ -344,7 +353,7 @@ def radau_run(_resjac, _adm, HPOW, ND, NCOND, h, y0, gam, par, W, cc, tol, maxit
             return
         c = _adm(_ptr(Ys[S - 1]), _ptr(gam[S * n + S - 1]), _ptr(par), _ptr(vbuf))
         if c >= 0:
-            info[0] = 2
+            info[0] = CONDITION_FAILED
             info[1] = n
             info[3] = c
             return
@@ -407,7 +416,7 @@ def block_run(_blk, _adm, NCOND, NBLK, BLK_SIZE, BLK_ROWS, BLK_COLS, BLK_LINEAR,
                     d[i] = -r[i]
                 stats[2] += 1
                 if not _solve(A, d, m):
-                    info[0] = 3
+                    info[0] = SINGULAR
                     info[1] = n
                     info[2] = BLK_ROWS[k, _worst(r[:m])]
                     finfo[0] = np.sqrt(np.sum(r[:m] * r[:m]))
@@ -428,7 +437,7 @@ def block_run(_blk, _adm, NCOND, NBLK, BLK_SIZE, BLK_ROWS, BLK_COLS, BLK_LINEAR,
                 errp = err
             if not ok:
                 _blk(k, _ptr(y), _ptr(gam[n]), _ptr(par), _ptr(r), _ptr(J))
-                info[0] = 1 if err == err else 4
+                info[0] = NEWTON_FAILED if err == err else NONFINITE
                 info[1] = n
                 info[2] = BLK_ROWS[k, _worst(r[:m])]
                 finfo[0] = np.sqrt(np.sum(r[:m] * r[:m]))
@@ -436,7 +445,7 @@ def block_run(_blk, _adm, NCOND, NBLK, BLK_SIZE, BLK_ROWS, BLK_COLS, BLK_LINEAR,
                 return
         c = _adm(_ptr(y), _ptr(gam[n]), _ptr(par), _ptr(vbuf))
         if c >= 0:
-            info[0] = 2
+            info[0] = CONDITION_FAILED
             info[1] = n
             info[3] = c
             return

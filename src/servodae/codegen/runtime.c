@@ -18,11 +18,20 @@
  *
  * Matrices are row-major; ``lda`` is a row stride.  The kernels are the
  * generated C functions of a kernel library (kernels.py), passed by address.
+ *
+ * The status codes written to info[0] are the members of
+ * servodae.errors.Status: runtime.py puts one "#define STATUS_<NAME> <code>"
+ * line per member before this file when it compiles it (and the codes are
+ * part of the library's name), so there is no number here to keep in step.
  */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+
+#ifndef STATUS_SUCCESS
+#error "compile runtime.c through servodae.codegen.runtime, which defines the status codes from servodae.errors.Status"
+#endif
 
 typedef int64_t (*resjac_t)(double *, double *, double *, double *, double *, double *, double *);
 typedef int64_t (*newton_t)(double *, double *, double *, double *, double, double *, double *, double *);
@@ -119,7 +128,7 @@ static void newton_status(int64_t *info, double *finfo, int64_t status, int64_t 
 }
 
 static void condition_status(int64_t *info, int64_t n, int64_t c) {
-    info[0] = 2;
+    info[0] = STATUS_CONDITION_FAILED;
     info[1] = n;
     info[3] = c;
 }
@@ -161,7 +170,7 @@ int64_t bdf_run(newton_t newton, pointwise_t adm, const double *HPOW, int64_t ND
             stats[1] += 1;
             stats[2] += 1;
             if (!solve_dense(A, N, d, N - NQ)) {
-                newton_status(info, finfo, 3, n, worst(r, N), norm2(r, N));
+                newton_status(info, finfo, STATUS_SINGULAR, n, worst(r, N), norm2(r, N));
                 goto done;
             }
             for (int64_t i = N - 1; i > ND - 1; --i) d[i] = d[i - NQ];
@@ -183,7 +192,7 @@ int64_t bdf_run(newton_t newton, pointwise_t adm, const double *HPOW, int64_t ND
         if (!ok) {
             for (int64_t i = 0; i < ND; ++i) yp[i] = c0 * y[i] + base[i];
             newton(y, yp, g, par, c0, r, A, d);
-            newton_status(info, finfo, err == err ? 1 : 4, n, worst(r, N), norm2(r, N));
+            newton_status(info, finfo, err == err ? STATUS_NEWTON_FAILED : STATUS_NONFINITE, n, worst(r, N), norm2(r, N));
             finfo[1] = err;
             goto done;
         }
@@ -246,7 +255,7 @@ int64_t radau_run(resjac_t resjac, pointwise_t adm, const double *HPOW, int64_t 
             for (int64_t i = 0; i < M; ++i) d[i] = -R[i];
             stats[2] += 1;
             if (!solve_dense(A, M, d, M)) {
-                newton_status(info, finfo, 3, n, worst(R, M) % N, norm2(R, M));
+                newton_status(info, finfo, STATUS_SINGULAR, n, worst(R, M) % N, norm2(R, M));
                 goto done;
             }
             err = 0.0;
@@ -265,7 +274,7 @@ int64_t radau_run(resjac_t resjac, pointwise_t adm, const double *HPOW, int64_t 
             errp = err;
         }
         if (!ok) {
-            newton_status(info, finfo, err == err ? 1 : 4, n, worst(R, M) % N, norm2(R, M));
+            newton_status(info, finfo, err == err ? STATUS_NEWTON_FAILED : STATUS_NONFINITE, n, worst(R, M) % N, norm2(R, M));
             finfo[1] = err;
             goto done;
         }
@@ -330,7 +339,7 @@ int64_t block_run(block_t blk, pointwise_t adm, int64_t NCOND, int64_t NBLK, int
                 }
                 stats[2] += 1;
                 if (!solve_dense(A, B, d, m)) {
-                    newton_status(info, finfo, 3, n, rows[worst(r, m)], norm2(r, m));
+                    newton_status(info, finfo, STATUS_SINGULAR, n, rows[worst(r, m)], norm2(r, m));
                     goto done;
                 }
                 err = 0.0;
@@ -350,7 +359,7 @@ int64_t block_run(block_t blk, pointwise_t adm, int64_t NCOND, int64_t NBLK, int
             }
             if (!ok) {
                 blk(k, y, g, par, r, J);
-                newton_status(info, finfo, err == err ? 1 : 4, n, rows[worst(r, m)], norm2(r, m));
+                newton_status(info, finfo, err == err ? STATUS_NEWTON_FAILED : STATUS_NONFINITE, n, rows[worst(r, m)], norm2(r, m));
                 finfo[1] = err;
                 goto done;
             }

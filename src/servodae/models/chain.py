@@ -9,11 +9,14 @@ for two masses)."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..problems import ServoProblem
+from ..report.presentation import Presentation, Scene
 from ..symbolic import derivative as _d
 from ..symbolic import symbol as _s
 
-__all__ = ["chain", "two_mass_chain"]
+__all__ = ["chain", "two_mass_chain", "ChainScene", "PRESENTATION"]
 
 
 def chain(
@@ -70,6 +73,7 @@ def chain(
         name=f"chain{n}",
     )
     problem.description = f"{n} masses coupled by springs, force F on mass 1, position of mass {n} prescribed (index {2 * n + 1})"
+    problem.presentation = PRESENTATION
     return problem
 
 
@@ -87,3 +91,86 @@ def two_mass_chain(
     """The two-mass chain (index 5): :func:`chain` with ``n = 2``; its exact
     inverse is ``F = (m1 m2 / k) y'''' + (m1 + m2) y''``."""
     return chain(2, start=start, end=end, t0=t0, tf=tf, profile=profile, rest_order=rest_order, masses=masses, k=k)
+
+
+class ChainScene(Scene):
+    """The masses as blocks on a line, each at its rest position plus its
+    coordinate, springs between neighbours, the control's force as an arrow
+    above the mass it drives (from the input matrix, its length scaled to the
+    largest force of the motion) and the start and target
+    of the prescribed mass (dashed).  Snapshots are drawn one row below the
+    other, so that the rows read as a time line from top to bottom."""
+
+    figsize = (7.2, 4.4)
+
+    def __init__(self, ax, problem, values):
+        super().__init__(ax, problem, values)
+        self.names = [s.name for s in problem.coordinates]
+        x = np.array([self.values[n] for n in self.names])
+        span = float(np.max(x.max(axis=1) - x.min(axis=1)))
+        self.gap = 1.6 * max(span, 0.5)  # rest distance between neighbours: the blocks never touch
+        self.w = 0.38 * self.gap
+        self.rows = 0
+        B = problem.input_matrix
+        self.driven = [(i, j) for i in range(B.shape[0]) for j in range(B.shape[1]) if B[i, j] != 0]
+        self.gain = [float(B[i, j].subs(problem.params)) for i, j in self.driven]  # generalized force per unit control
+        self.controls = [s.name for s in problem.controls]
+        F = [np.abs(self.values[c]) for c in self.controls if c in self.values]
+        self.f_scale = 0.55 * self.gap / max(float(np.max(F)) if F else 0.0, 1e-12)
+        prescribed = [k for k, n in enumerate(self.names) if n in problem.output_names]
+        lo = x.min() - self.gap
+        hi = x.max() + (len(self.names) - 1) * self.gap + self.gap
+        for k in prescribed:
+            for v, lab in ((x[k, 0], "start"), (x[k, -1], "target")):
+                ax.axvline(k * self.gap + v, color="0.55", linestyle="--", linewidth=0.8, zorder=1)
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(-0.8 * self.w, 1.8 * self.w)
+        ax.set_aspect("equal")
+        ax.set_yticks([])
+        ax.set_xlabel(f"position [{self._unit()}]: mass i at (i - 1) * {self.gap:.3g} + x_i")
+        ax.grid(True, axis="x", alpha=0.25)
+
+    def _unit(self) -> str:
+        from ..report.presentation import unit
+
+        return unit(self.problem, self.names[0]) or "-"
+
+    def add(self, color, alpha=1.0, label=None):
+        from matplotlib.patches import Rectangle
+
+        ax = self.ax
+        y0 = -self.rows * 1.5 * self.w
+        self.rows += 1
+        ax.set_ylim(y0 - 0.8 * self.w, 1.8 * self.w)
+        blocks = []
+        for k in range(len(self.names)):
+            r = Rectangle((0, y0), self.w, self.w, facecolor=color, edgecolor="k", linewidth=0.8, alpha=alpha, zorder=4,
+                          label=label if k == 0 else None)
+            ax.add_patch(r)
+            blocks.append(r)
+        springs = [ax.plot([], [], color="0.3", linewidth=0.9, alpha=alpha, zorder=3)[0] for _ in self.names[1:]]
+        forces = [ax.plot([], [], color="C3", linewidth=1.6, alpha=alpha, zorder=5)[0] for _ in self.driven]
+        tips = [ax.plot([], [], color="C3", linestyle="none", markersize=5, alpha=alpha, zorder=5)[0] for _ in self.driven]
+        return {"y0": y0, "blocks": blocks, "springs": springs, "forces": forces, "tips": tips}
+
+    def move(self, parts, at):
+        y0, w = parts["y0"], self.w
+        left = [k * self.gap + at[n] - w / 2 for k, n in enumerate(self.names)]
+        for r, x in zip(parts["blocks"], left):
+            r.set_xy((x, y0))
+        zig = np.array([0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
+        amp = np.array([0, 0, 1, -1, 1, -1, 1, -1, 1, 0, 0]) * 0.12 * w
+        for k, line in enumerate(parts["springs"]):
+            a, b = left[k] + w, left[k + 1]
+            line.set_data(a + zig * (b - a), y0 + w / 2 + amp)
+        for (i, j), gain, line, tip in zip(self.driven, self.gain, parts["forces"], parts["tips"]):
+            f = float(at.get(self.controls[i], 0.0)) * self.f_scale * gain
+            c, y = left[j] + w / 2, y0 + 1.25 * w
+            line.set_data([c, c + f], [y, y])
+            tip.set_data([c + f], [y])
+            tip.set_marker(">" if f >= 0 else "<")
+        return parts["blocks"] + parts["springs"] + parts["forces"] + parts["tips"]
+
+
+#: How a chain is shown: the blocks on a line.
+PRESENTATION = Presentation(scene=ChainScene)

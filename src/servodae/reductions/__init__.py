@@ -80,9 +80,16 @@ class Reduction:
     requires: str
     description: str
     methods: dict = field(default_factory=dict)
+    max_index: int | None = None
+    instead: str = ""
 
     def check(self, problem) -> None:
-        """Raise :class:`~servodae.ModelError` if ``problem`` lacks what the reduction needs."""
+        """Raise :class:`~servodae.ModelError` if ``problem`` lacks what the reduction needs.
+
+        With ``max_index``, a servo problem of a higher index (its
+        unreduced form (1a)-(1b), :func:`servo_forms`) is refused: the
+        integrators of the reduction's methods do not converge there.
+        """
         if self.requires == "crane" and not isinstance(problem, CraneProblem):
             raise ModelError(
                 f"the {self.description} needs a crane in redundant coordinates (CraneProblem); "
@@ -93,6 +100,14 @@ class Reduction:
                 f"the {self.description} needs minimal coordinates: give the crane model a coordinate map "
                 "minimal=(mu, phi) with q = phi(mu) (15)"
             )
+        if self.max_index is not None and isinstance(problem, ServoProblem):
+            index = servo_forms(problem)[0].index
+            if index > self.max_index:
+                names = ", ".join(self.methods.values()) or self.name
+                raise ModelError(
+                    f"the methods {names} (on the {self.description}) do not converge on {problem.name!r}, a problem of index {index}: "
+                    f"accepted up to index {self.max_index}; use {self.instead}"
+                )
 
 
 def _servo(problem) -> ServoProblem:
@@ -167,6 +182,14 @@ REDUCTIONS: dict[str, Reduction] = {
             "minimal",
             "projected index-3 form (P1)-(P3) of Blajer and Kolodziejczyk",
             {"be": "projection", "radau": "radau-projection"},
+            # (P1)-(P3) enforces the servo constraints on position and
+            # acceleration level only: on index 7 (chain3) it keeps index 5
+            # and neither integrator converges (radau-projection's F stays
+            # 11.5 N off at every dt from 0.1 to 0.00625, chain4's error grows
+            # like dt^-2; the double pendulum's has index 3 at generic points
+            # but Newton fails near rest): measured, issue 22 item 3
+            max_index=5,
+            instead="be-minimal or radau-minimal (minimal extension down to the round of index 3) or flat (the exact inverse)",
         ),
         Reduction("index5", _index5, "any", "unreduced index-5 form (2a)-(2c)", {"be": "be-index5", "radau": "radau-index5"}),
         Reduction("extended", extended_form, "crane", "minimally extended index-3 form (4a)-(4e)"),

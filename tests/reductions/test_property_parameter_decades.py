@@ -1,0 +1,69 @@
+"""Property test (issue 22 item 1): parameter values drawn over three decades
+for every catalogue model give the forms (indices) of the model at its
+defaults and a flat solution, or a refusal that names a physical cause (an
+infeasible path, Assumption 1); never a structural refusal, never a raw
+numpy error.  A share of the cases must solve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import servodae
+from servodae import AssumptionError, InfeasibleTrajectoryError
+from servodae.models import CATALOGUE
+from servodae.reductions import REDUCTIONS, servo_forms
+
+from _strategies import PROPERTY  # noqa: E402
+
+#: Refusals that name a physical cause of the drawn values, not the structure.
+PHYSICAL = (InfeasibleTrajectoryError, AssumptionError)
+OUTCOMES: list[bool] = []
+
+
+def _forms(prob):
+    if isinstance(prob, servodae.ServoProblem):
+        return [f.index for f in servo_forms(prob)]
+    flat = REDUCTIONS["flat"].build(prob)
+    return [flat.index, len(flat.q)]
+
+
+_DEFAULTS: dict = {}
+
+
+def _default_forms(name):
+    if name not in _DEFAULTS:
+        _DEFAULTS[name] = _forms(CATALOGUE[name]())
+    return _DEFAULTS[name]
+
+
+@pytest.mark.parametrize("name", sorted(CATALOGUE))
+@settings(PROPERTY, max_examples=2)
+@given(data=st.data())
+def test_forms_and_solution_over_parameter_decades(name, data):
+    base = CATALOGUE[name]()
+    values = {}
+    for s in base.param_symbols:
+        if s.name == "g":
+            continue  # gravity is not a design parameter; lower g makes cable paths infeasible, not a structural case
+        e = data.draw(st.floats(-1.5, 1.5), label=s.name)
+        values[s.name] = float(base.params[s]) * 10.0**e
+    prob = base.with_params(**values)
+    assert _forms(prob) == _default_forms(name), values
+    try:
+        sol = servodae.solve(prob, "flat", dt=0.25)
+    except PHYSICAL as refusal:
+        assert str(refusal)
+        OUTCOMES.append(False)
+        return
+    for u in prob.u:
+        assert np.all(np.isfinite(sol[u.name]))
+    OUTCOMES.append(True)
+
+
+def test_a_share_of_the_cases_solves():
+    if not OUTCOMES:
+        pytest.skip("run with test_forms_and_solution_over_parameter_decades")
+    assert sum(OUTCOMES) >= 0.5 * len(OUTCOMES), OUTCOMES

@@ -121,7 +121,7 @@ class ChainScene(Scene):
         lo = x.min() - self.gap
         hi = x.max() + (len(self.names) - 1) * self.gap + self.gap
         for k in prescribed:
-            for v, lab in ((x[k, 0], "start"), (x[k, -1], "target")):
+            for v in (x[k, 0], x[k, -1]):  # start and target
                 ax.axvline(k * self.gap + v, color="0.55", linestyle="--", linewidth=0.8, zorder=1)
         ax.set_xlim(lo, hi)
         ax.set_ylim(-0.8 * self.w, 1.8 * self.w)

@@ -82,7 +82,7 @@ class Scene:
     Parameters
     ----------
     ax : matplotlib Axes (``Axes3D`` when :attr:`three_d`)
-    problem : CraneProblem
+    problem : CraneProblem or ServoProblem
     values : Solution or mapping of str -> ndarray, shape (T,)
         ``t`` and the coordinates over time, usually the flat reference.
     """
@@ -110,9 +110,10 @@ class Scene:
 
 
 class LoadScene(Scene):
-    """The generic drawing of a problem without a presentation: the load
-    path (dotted) and the load (dot) in the plane of its first two
-    coordinates (one coordinate: on a line)."""
+    """The generic drawing of a problem without a presentation: the path of
+    its outputs (dotted) and the outputs (dot) in the plane of the first two
+    (one output: on a line) -- a crane's load ``x``, a servo problem's
+    ``s(mu)`` evaluated on its coordinates."""
 
     NOTE = "load only: the model has no drawing (problem.presentation)"
 

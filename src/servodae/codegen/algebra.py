@@ -27,10 +27,21 @@ symbol name is unique and every function is one its printers know
 expand small integer powers, as SymPy's own do not).  Either way both
 twins of a kernel print the same tree in the same order, so the C and
 Numba kernels give the same numbers.
+
+Long expressions are printed as several statements (:meth:`Algebra.statements`):
+Python compiles ``a + b + c + ...`` into a left-nested tree and gives up
+at about 3,000 levels (``RecursionError: maximum recursion depth exceeded
+during compilation``; the double pendulum's maneuver from ``(0, -2)`` to
+``(3, -2)`` has sums of 7,000 terms), and its tokenizer at 200 nested
+parentheses.  A chain is cut every :data:`MAX_DEPTH` operations into
+temporaries that continue the same left fold (``_t0 = a + b``, then
+``_t0 + c``): the same operations on the same operands in the same order,
+so the numbers are those of the single expression, bit for bit.
 """
 
 from __future__ import annotations
 
+from fractions import Fraction
 from typing import Sequence
 
 import sympy as sp
@@ -40,7 +51,14 @@ from sympy.printing.pycode import PythonCodePrinter
 from ..symbolic.jets import _SE_FUNCTIONS as _SE_SYMPY_FUNCTIONS
 from ..symbolic.jets import _se_safe, _symengine, jacobian
 
-__all__ = ["Algebra", "SymPyAlgebra", "SymEngineAlgebra", "algebra_for", "NoC"]
+__all__ = ["Algebra", "SymPyAlgebra", "SymEngineAlgebra", "algebra_for", "NoC", "MAX_DEPTH"]
+
+#: Operations nested in one printed statement at most (a chain of sums or
+#: products, parentheses, calls): far below what Python's compiler (3,000
+#: levels in 3.11, 1,500 in some 3.12 builds) and its tokenizer (200
+#: parentheses) accept, and long enough that the kernels of the catalogue's
+#: crane forms print as before.
+MAX_DEPTH = 100
 
 
 class NoC(Exception):
@@ -55,7 +73,12 @@ class Algebra:
     symbol to SymPy symbol) in the algebra's expressions;
     ``jacobian(exprs, variables)`` a list of rows; ``cse(exprs)`` the pairs
     ``(name, expression)`` in order and the reduced expressions;
-    ``python(e)`` and ``c(e)`` the printed expression.
+    ``python(e)`` and ``c(e)`` the printed expression;
+    ``statements(e, spill, c)`` the same as temporaries ``[(name, text),
+    ...]`` (named ``spill`` + a number, each to be assigned before the
+    next) and the text of ``e``, none with more than :data:`MAX_DEPTH`
+    nested operations.  The Python and C statements of one expression
+    have the same temporaries.
     """
 
     zero: object
@@ -84,6 +107,22 @@ class Algebra:
     def c(self, e) -> str:
         raise NotImplementedError
 
+    def statements(self, e, spill: str, c: bool = False) -> tuple[list[tuple[str, str]], str]:
+        raise NotImplementedError
+
+
+# precedence of a printed subexpression: a sum, a product (or a negation), an atom
+_ADD, _MUL, _ATOM = 1, 2, 3
+
+
+def _rational(p: int, q: int) -> tuple[str, int, int]:
+    """The fraction ``p/q`` as printed: a float division when both are
+    doubles exactly (the quotient then rounds once), else the nearest
+    double (``1/H`` of a long harmonic sum would be ``inf/inf``)."""
+    if max(abs(p), q) <= 2**53:
+        return f"({float(p)!r}/{float(q)!r})", _ATOM, 1
+    return f"({float(Fraction(p, q))!r})", _ATOM, 1
+
 
 # -- SymPy ----------------------------------------------------------------------------------
 
@@ -94,6 +133,35 @@ class _Expanded:
     roots by :attr:`_SQRT`, rationals as float divisions."""
 
     _SQRT = "math.sqrt"
+    #: Where a long sum spills its partial sums (``statements``), or ``None``.
+    _temps: list | None = None
+    _spill = "_t"
+
+    def _print_Add(self, expr, order=None):
+        """A sum as SymPy prints it; with more than :data:`MAX_DEPTH` terms
+        while ``statements`` prints, every :data:`MAX_DEPTH` terms the
+        partial sum is a temporary that the rest continues."""
+        terms = self._as_ordered_terms(expr, order=order)
+        if self._temps is None or len(terms) <= MAX_DEPTH:
+            return super()._print_Add(expr, order=order)
+        prec = sp.printing.precedence.precedence(expr)
+        out = ""
+        for k, term in enumerate(terms):
+            t = self._print(term)
+            sign = "+"
+            if t.startswith("-") and not term.is_Add:  # as StrPrinter._print_Add
+                sign, t = "-", t[1:]
+            if sp.printing.precedence.precedence(term) < prec or term.is_Add:
+                t = f"({t})"
+            if k == 0:
+                out = f"-{t}" if sign == "-" else t
+                continue
+            if k % MAX_DEPTH == 0:
+                name = f"{self._spill}{len(self._temps)}"
+                self._temps.append((name, out))
+                out = name
+            out += f" {sign} {t}"
+        return out
 
     def _print_Pow(self, expr, **kw):
         b, e = expr.as_base_exp()
@@ -108,7 +176,7 @@ class _Expanded:
         return super()._print_Pow(expr, **kw)
 
     def _print_Rational(self, expr):
-        return f"({float(expr.p)!r}/{float(expr.q)!r})"
+        return _rational(int(expr.p), int(expr.q))[0]
 
 
 class _Printer(_Expanded, PythonCodePrinter):
@@ -169,6 +237,15 @@ class SymPyAlgebra(Algebra):
             raise NoC(", ".join(sorted(map(str, self._c._not_supported)))[:200])
         return text
 
+    def statements(self, e, spill, c=False):
+        printer = self._c if c else self._py
+        printer._temps, printer._spill = [], spill
+        try:
+            text = self.c(e) if c else self.python(e)
+            return printer._temps, text
+        finally:
+            printer._temps = None
+
 
 # -- SymEngine ------------------------------------------------------------------------------
 
@@ -180,9 +257,6 @@ _SE_FUNCTIONS = {
     "exp": ("math.exp", "exp"),
     "log": ("math.log", "log"),
 }
-
-# precedence of a printed subexpression: a sum, a product (or a negation), an atom
-_ADD, _MUL, _ATOM = 1, 2, 3
 
 
 def _negative(x) -> bool:
@@ -205,35 +279,62 @@ class _SEPrinter:
     """Prints a SymEngine expression as Python (``c=False``) or C: the same
     operations in the same order in both, numbers as doubles that
     round-trip, small integer powers as products, ``x**-n`` and ``x**-1/2``
-    in a denominator, square roots by ``sqrt``."""
+    in a denominator, square roots by ``sqrt``.
 
-    def __init__(self, se, c: bool, names: dict[str, str]):
+    Each printed piece is ``(text, precedence, depth)``, ``depth`` the
+    operations nested in it (counted from the tree, not the text, so that
+    the Python and the C printer cut at the same places).  With ``temps``
+    (a list), a piece that would nest more than :data:`MAX_DEPTH`
+    operations is cut: the deeper operand is appended to ``temps`` as
+    ``(name, text)`` and the piece goes on with its name."""
+
+    def __init__(self, se, c: bool, names: dict[str, str], temps: list | None = None, spill: str = "_t"):
         self.se = se
         self.c = c
         self.names = names  # symbol renames (common subexpressions)
         self.sqrt = "sqrt" if c else "math.sqrt"
         self.pow = "pow" if c else "math.pow"
+        self.temps = temps
+        self.spill = spill
 
     def doprint(self, e) -> str:
         return self._p(e)[0]
 
-    def _number(self, e) -> tuple[str, int]:
+    def _cut(self, t: tuple[str, int, int]) -> tuple[str, int, int]:
+        """``t`` as a temporary (depth 0), when temporaries are kept."""
+        if self.temps is None:
+            return t
+        name = f"{self.spill}{len(self.temps)}"
+        self.temps.append((name, t[0]))
+        return name, _ATOM, 0
+
+    def _fit(self, left, right):
+        """``left`` and ``right`` cut until an operation on both nests at
+        most :data:`MAX_DEPTH` operations: the deeper one first."""
+        while self.temps is not None and max(left[2], right[2]) + 1 > MAX_DEPTH:
+            if left[2] >= right[2]:
+                left = self._cut(left)
+            else:
+                right = self._cut(right)
+        return left, right
+
+    def _number(self, e) -> tuple[str, int, int]:
         if e.is_Integer:
             v = int(e)
             text = repr(float(v)) if abs(v) < 2**53 else f"{v}.0"
         elif e.is_Rational:
-            return f"({float(e.p)!r}/{float(e.q)!r})", _ATOM
+            return _rational(int(e.p), int(e.q))
         else:
             v = complex(e)
             if v.imag != 0.0:
                 raise ValueError(f"complex number {e} in a kernel")
             text = repr(float(v.real))
-        return (text, _ATOM) if not text.startswith("-") else (text, _MUL)
+        return (text, _ATOM, 0) if not text.startswith("-") else (text, _MUL, 1)
 
-    def _p(self, e) -> tuple[str, int]:
+    def _p(self, e) -> tuple[str, int, int]:
         if e.is_Symbol:
             name = e.name
-            return self.names.get(name, name), _ATOM
+            return self.names.get(name, name), _ATOM, 0
         if e.is_Number or e.is_number:
             return self._number(e)
         if e.is_Add:
@@ -247,25 +348,40 @@ class _SEPrinter:
             if name not in _SE_FUNCTIONS:
                 raise ValueError(f"no printer for the function {name}")
             fn = _SE_FUNCTIONS[name][1 if self.c else 0]
-            return f"{fn}({', '.join(self._p(a)[0] for a in e.args)})", _ATOM
+            return self._call(fn, [self._p(a) for a in e.args])
         raise ValueError(f"no printer for {type(e).__name__}: {e}")
 
-    @staticmethod
-    def _factor(t: tuple[str, int]) -> str:
-        """``t`` as a factor of a product: an atom, or in parentheses."""
-        return t[0] if t[1] == _ATOM else f"({t[0]})"
+    def _call(self, fn: str, args: list) -> tuple[str, int, int]:
+        # a call and its attribute (math.sin) nest two operations
+        args = [a if a[2] + 2 <= MAX_DEPTH else self._cut(a) for a in args]
+        return f"{fn}({', '.join(a[0] for a in args)})", _ATOM, 2 + max(a[2] for a in args)
 
-    def _add(self, e) -> tuple[str, int]:
-        out = ""
-        for k, term in enumerate(e.args):
+    @staticmethod
+    def _factor(t: tuple[str, int, int]) -> tuple[str, int, int]:
+        """``t`` as a factor of a product: an atom, or in parentheses."""
+        return t if t[1] == _ATOM else (f"({t[0]})", _ATOM, t[2])
+
+    def _chain(self, first, rest: list[tuple[str, tuple]], prec: int) -> tuple[str, int, int]:
+        """The left fold ``first op1 rest1 op2 rest2 ...``, cut where it
+        nests too deep (``_t0 = first op1 rest1``, then ``_t0 op2 rest2``)."""
+        acc = first
+        for op, t in rest:
+            acc, t = self._fit(acc, t)
+            acc = (f"{acc[0]}{op}{t[0]}", prec, max(acc[2], t[2]) + 1)
+        return acc
+
+    def _add(self, e) -> tuple[str, int, int]:
+        first, rest = None, []
+        for term in e.args:
             neg, mag = self._split_sign(term)
-            text = self._p(mag)
-            text = self._factor(text) if (neg and text[1] == _ADD) else text[0]
-            if k == 0:
-                out = f"-{text}" if neg else text
+            t = self._p(mag)
+            if neg and t[1] == _ADD:
+                t = self._factor(t)
+            if first is None:
+                first = (f"-{t[0]}", _ADD, t[2] + 1) if neg else (t[0], _ADD, t[2])
             else:
-                out += f" - {text}" if neg else f" + {text}"
-        return out, _ADD
+                rest.append((" - " if neg else " + ", t))
+        return self._chain(first, rest, _ADD)
 
     def _split_sign(self, term):
         """``(True, -term)`` when ``term`` prints with a leading minus (a
@@ -280,7 +396,7 @@ class _SEPrinter:
             return True, self.se.Mul(-c, *rest)
         return False, term
 
-    def _mul(self, e) -> tuple[str, int]:
+    def _mul(self, e) -> tuple[str, int, int]:
         args = list(e.args)
         sign = ""
         if args[0].is_Number and args[0] == -1:
@@ -288,33 +404,37 @@ class _SEPrinter:
         num, den = [], []
         for a in args:
             if a.is_Pow and _negative_rational(a.args[1]):
-                den.append(self._pow_parts(a.args[0], -a.args[1]))
+                den.append(self._factor(self._pow_parts(a.args[0], -a.args[1])))
             else:
-                num.append(self._p(a))
-        text = "*".join(self._factor(t) for t in num) if num else "1.0"
+                num.append(self._factor(self._p(a)))
+        if not num:
+            num = [("1.0", _ATOM, 0)]
+        # the sign belongs to the first factor: -a*b is (-a)*b in Python and C
+        first = (sign + num[0][0], _MUL, num[0][2] + 1) if sign else num[0]
+        out = self._chain(first, [("*", t) for t in num[1:]], _MUL)
         if den:
-            d = self._factor(den[0]) if len(den) == 1 else "(" + "*".join(self._factor(t) for t in den) + ")"
-            text = f"{text}/{d}"
-        return sign + text, _MUL
+            d = den[0] if len(den) == 1 else self._factor(self._chain(den[0], [("*", t) for t in den[1:]], _MUL))
+            out = self._chain(out, [("/", d)], _MUL)
+        return out
 
-    def _pow_parts(self, b, n) -> tuple[str, int]:
+    def _pow_parts(self, b, n) -> tuple[str, int, int]:
         """``b**n`` for a positive exponent ``n`` (a SymEngine number)."""
         if n.is_Integer and int(n) == 1:
             return self._p(b)
         if n.is_Integer and int(n) <= 6:
             base = self._factor(self._p(b))
-            return "(" + "*".join([base] * int(n)) + ")", _ATOM
+            return self._factor(self._chain(base, [("*", base)] * (int(n) - 1), _MUL))
         if n.is_Rational and not n.is_Integer and n.p == 1 and n.q == 2:
-            return f"{self.sqrt}({self._p(b)[0]})", _ATOM
-        return f"{self.pow}({self._p(b)[0]}, {self._p(n)[0]})", _ATOM
+            return self._call(self.sqrt, [self._p(b)])
+        return self._call(self.pow, [self._p(b), self._p(n)])
 
-    def _pow(self, e) -> tuple[str, int]:
+    def _pow(self, e) -> tuple[str, int, int]:
         b, n = e.args
         if _negative_rational(n):
-            return f"1.0/{self._factor(self._pow_parts(b, -n))}", _MUL
+            return self._chain(("1.0", _ATOM, 0), [("/", self._factor(self._pow_parts(b, -n)))], _MUL)
         if n.is_Number:
             return self._pow_parts(b, n)
-        return f"{self.pow}({self._p(b)[0]}, {self._p(n)[0]})", _ATOM
+        return self._call(self.pow, [self._p(b), self._p(n)])
 
 
 class SymEngineAlgebra(Algebra):
@@ -359,6 +479,10 @@ class SymEngineAlgebra(Algebra):
 
     def c(self, e):
         return _SEPrinter(self.se, True, self._names).doprint(e)
+
+    def statements(self, e, spill, c=False):
+        temps: list = []
+        return temps, _SEPrinter(self.se, c, self._names, temps, spill).doprint(e)
 
 
 _SE_NODES = (sp.Add, sp.Mul, sp.Pow, sp.Symbol, sp.Integer, sp.Rational, sp.Float, sp.NumberSymbol)

@@ -125,10 +125,10 @@ def _function(
     deco = "@njit(cache=True, error_model='numpy', inline='always')" if inline else "@njit(cache=True, error_model='numpy')"
     lines = [deco, f"def {name}({', '.join(args)}):"]
     lines += [f"    {u}" for u in unpack]
-    for s, e in reps:
-        lines.append(f"    {s} = {alg.python(e)}")
-    for (tgt, _), e in zip(targets, red):
-        lines.append(f"    {tgt} = {alg.python(e)}")
+    for lhs, e in _assigned(reps, targets, red):
+        temps, text = alg.statements(e, _spill_name(lhs))
+        lines += [f"    {t} = {v}" for t, v in temps]
+        lines.append(f"    {lhs} = {text}")
     lines.append(f"    return {ret}" if ret else "    return 0")
     if c is not None:
         c.append(_c_function(name, args, unpack, targets, reps, red, ret, inline, alg))
@@ -158,13 +158,27 @@ def _c_signature(name: str, args: Sequence[str], static: bool = False) -> str:
 def _c_function(name, args, unpack, targets, reps, red, ret, inline, alg: Algebra) -> str:
     lines = [_c_signature(name, args, static=inline) + " {"]
     lines += [f"    const double {u};" for u in unpack]
-    for s, e in reps:
-        lines.append(f"    const double {s} = {alg.c(e)};")
-    for (tgt, _), e in zip(targets, red):
-        lines.append(f"    {tgt} = {alg.c(e)};")
+    names = {s for s, _ in reps}
+    for lhs, e in _assigned(reps, targets, red):
+        temps, text = alg.statements(e, _spill_name(lhs), c=True)
+        lines += [f"    const double {t} = {v};" for t, v in temps]
+        lines.append(f"    const double {lhs} = {text};" if lhs in names else f"    {lhs} = {text};")
     lines.append(f"    return {ret};" if ret else "    return 0;")
     lines.append("}")
     return "\n".join(lines)
+
+
+def _assigned(reps, targets, red) -> list[tuple[str, object]]:
+    """The statements of a kernel: its common subexpressions, then its
+    targets (``r[0]``, ``Jy[12]``, ...), as ``(left side, expression)``."""
+    return list(reps) + [(tgt, e) for (tgt, _), e in zip(targets, red)]
+
+
+def _spill_name(lhs: str) -> str:
+    """The prefix of the temporaries of a long statement (:meth:`.Algebra.statements`):
+    ``_c12`` -> ``_c12_``, ``Jy[184]`` -> ``_Jy184_``; unique in a kernel,
+    the index being followed by ``_``."""
+    return "_" + "".join(ch for ch in lhs if ch.isalnum()) + "_" if "[" in lhs else f"{lhs}_"
 
 
 def _local_names(syms: Sequence[sp.Symbol], prefix: str, array: str) -> tuple[dict, list[str]]:
@@ -413,6 +427,13 @@ def unpack_for(unpack: list[str], arrays: tuple[str, ...]) -> list[str]:
     return [u for u in unpack if u.split("=")[1].strip().split("[")[0] in arrays]
 
 
+def _srepr(e) -> str:
+    """``srepr(e)`` with the terms in the order of ``e.args`` (SymPy's
+    canonical order, the same in every process) instead of sorted for
+    reading: sorting the 3,500 monomials of a long sum took 10 s."""
+    return sp.srepr(e, order="none")
+
+
 def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), conditions: Sequence[tuple[str, sp.Expr]] = ()) -> Kernels:
     """Generate (or load from the disk cache) the compiled kernels of ``dae``.
 
@@ -426,9 +447,9 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
             _VERSION,
             dae.name,
             repr([s.name for s in dae.variables]),
-            repr([sp.srepr(e.expr) for e in dae.equations]),
-            repr([(n, sp.srepr(e)) for n, e in outputs]),
-            repr([sp.srepr(e) for e in cond_exprs]),
+            repr([_srepr(e.expr) for e in dae.equations]),
+            repr([(n, _srepr(e)) for n, e in outputs]),
+            repr([_srepr(e) for e in cond_exprs]),
             repr([s.name for s in dae.input_symbols]),
             repr([s.name for s in dae.param_symbols]),
             (Path(__file__).parent / "loops.py").read_text(),

@@ -331,17 +331,22 @@ _audit_hook_added = False
 
 
 def _audit(event: str, args) -> None:
+    """Audit hook: note a file opened for reading (an error raised here would
+    fail the user's ``open``: none is)."""
     if event != "open" or _reads is None:
         return
-    path, mode, flags = (tuple(args) + (None, None, None))[:3]
-    if isinstance(path, int):  # an open file descriptor, no name
-        return
-    if isinstance(mode, str):
-        reading = "r" in mode or "+" in mode
-    else:
-        reading = isinstance(flags, int) and (flags & os.O_ACCMODE) != os.O_WRONLY
-    if reading:
-        _reads.append(path)
+    try:
+        path, mode, flags = (tuple(args) + (None, None, None))[:3]
+        if isinstance(path, int):  # an open file descriptor, no name
+            return
+        if isinstance(mode, str):
+            reading = "r" in mode or "+" in mode
+        else:
+            reading = isinstance(flags, int) and (flags & os.O_ACCMODE) != os.O_WRONLY
+        if reading:
+            _reads.append(os.fsdecode(path))
+    except Exception:  # noqa: BLE001 -- a path of an unusual type: not a file the output can be
+        pass
 
 
 def _output_paths(args) -> list[tuple[str, str]]:
@@ -373,7 +378,7 @@ def _reads_of_the_model(path: Path):
         yield
     finally:
         read, _reads = _reads, None
-    for f in dict.fromkeys(os.fsdecode(f) for f in read):
+    for f in dict.fromkeys(read):
         for option, out in existing:
             if _same_file(f, out):
                 raise UserError(

@@ -426,6 +426,20 @@ def profile(quick: bool) -> None:
 
 
 # -- main ------------------------------------------------------------------------------------------
+def fixed_cost(calls: int) -> float:
+    """The fixed cost of a call (issue 21): ``servodae.solve`` of the planar
+    crane at dt = 0.01 s (300 steps) against its compiled loop alone, the
+    best of five batches of ``calls`` calls each; target: at most twice."""
+    case = Case("planar", 0.01, 3)
+    batch = lambda fn: best_of(lambda: [fn() for _ in range(calls)], 5)[0] / calls  # noqa: E731
+    t_solve = batch(lambda: servodae.solve(case.crane, "be-redundant", case.dt))
+    t_bare = batch(case.bare_loop)
+    ratio = t_solve / t_bare
+    print(f"fixed cost: planar dt=0.01 (300 steps): solve {t_solve * 1e3:.3f} ms, its compiled loop alone {t_bare * 1e3:.3f} ms, "
+          f"ratio {ratio:.2f} (target <= 2: {'met' if ratio <= 2 else 'MISSED'})")
+    return ratio
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, no cold start, smaller flat grid")
@@ -445,6 +459,8 @@ def main() -> int:
         cases[(name, dt)] = case
         rows += run_case(case, args.quick, reason)
     print_table(rows)
+
+    fixed_cost(50 if args.quick else 200)
 
     flatness(3 if args.quick else 5)
     flat_ratios = flat_reference(10**6 if not args.quick else 10**5, 2 if args.quick else 3)

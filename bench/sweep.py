@@ -57,6 +57,9 @@ def measure(n: int = 100, cluster: bool = True, out=print) -> dict:
     steps = int(round(20.0 / DT))
     # warm: kernels, the GIL-free loop wrappers, the sweep's model-only work
     servodae.sweep(problem, "be-redundant", DT, params={"m": ms[:2]}, maneuvers={"start": {"z": zs[:2]}}, keep=kw["keep"], errors=False)
+    from servodae.studies.sweep import estimate
+
+    est = estimate(problem, "be-redundant", DT, n * n, kw["keep"], errors=False, measure=True)["seconds"]
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.perf_counter()
     res = servodae.sweep(problem, "be-redundant", DT, **kw)
@@ -68,6 +71,9 @@ def measure(n: int = 100, cluster: bool = True, out=print) -> dict:
     threads = os.cpu_count() or 1
     out(f"sweep: {K} rotary cases (m x z0 = {n} x {n}), be-redundant, dt = {DT:g} s ({steps} steps each), {threads} threads: "
         f"{t_sweep:.2f} s, {cps:.0f} cases/s, {nok} ok")
+    ratio = est / t_sweep
+    out(f"  estimate before the sweep (servodae sweep's time limit): {est:.2f} s = {ratio:.2f}x the measured time "
+        f"(target within 3x: {'met' if 1 / 3 <= ratio <= 3 else 'MISSED'})")
     out(f"  per step: {t_sweep / (K * steps) * 1e9:.0f} ns wall ({t_sweep * threads / (K * steps) * 1e9:.0f} ns x cores)")
     nbytes = sum(v.nbytes for v in res.values.values())
     out(f"  memory: result {nbytes / 1e6:.0f} MB ({len(res.values)} quantities x {K} cases x {res.t.size} points x 8 B); "

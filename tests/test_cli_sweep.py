@@ -13,7 +13,7 @@ def test_sweep_writes_study_and_figure(tmp_path):
     out, png = tmp_path / "study.nc", tmp_path / "study.png"
     res = run_here("sweep", "planar", "--param", "m=50:150:3", "--from", "0,-4.5:-3:2", "--dt", "0.1", "--out", str(out), "--plot", str(png))
     assert res.returncode == 0, res.stderr
-    assert "6 cases x 31 points" in res.stdout and "estimate at most" in res.stdout  # before the work
+    assert "6 cases x 31 points" in res.stdout and "estimate about" in res.stdout  # before the work
     assert "solved 6 of 6 cases" in res.stdout and "peak |M_w|" in res.stdout
     import xarray as xr
 
@@ -39,7 +39,7 @@ def test_sweep_mistakes_are_one_line(tmp_path):
     assert_user_error(run_here("sweep", "planar", "--method", "euler"), "unknown method")
     assert_user_error(run_here("sweep", "planar", "--scheduler", "nowhere"), "--scheduler", "tcp://")
     line = assert_user_error(run_here("sweep", "planar", "--param", "m=50:150:2000", "--param", "m_t=1:2:2000", "--dt", "0.001"), "cases")
-    assert "limits" in line and "--keep" in line
+    assert "limit" in line and "--keep" in line
     assert not list(tmp_path.iterdir())  # nothing written
 
 
@@ -68,3 +68,83 @@ def test_sweep_without_xarray_is_refused_before_the_solves(tmp_path, monkeypatch
     captured = capsys.readouterr()
     assert "needs xarray: pip install 'servodae[data]'" in captured.err and "cases x" not in captured.out
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_range_is_counted_before_it_is_made(tmp_path):
+    # four axes of 65536 values are 2^64 cases: counted with Python integers
+    # (int64 took them for 0) and refused before any value is enumerated
+    big = [f"{n}=1:2:65536" for n in ("m", "m_t", "J", "r")]
+    line = assert_user_error(run_here("sweep", "planar", *sum((["--param", b] for b in big), []), "--out", str(tmp_path / "a.nc")), "cases", "memory")
+    assert "18446744073709551616 cases" in line
+    from servodae.cli.sweep import parse_range
+
+    vals = parse_range("1:2:100000000", "m")  # a hundred million values, not made
+    assert vals.count == 100_000_000 and parse_range("1:2:3", "m").values() == [1.0, 1.5, 2.0]
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_api_refuses_a_sweep_that_cannot_fit():
+    v = np.linspace(1.0, 2.0, 65536)
+    with pytest.raises(servodae.ParameterError, match="18446744073709551616 cases.*max_memory"):
+        servodae.sweep(servodae.models.planar(), "be-redundant", 0.1, params={"m": v, "m_t": v, "J": v, "r": v})
+    with pytest.raises(servodae.ParameterError, match="max_memory"):
+        servodae.sweep(servodae.models.planar(), "be-redundant", 0.1, params={"m": [1.0, 2.0]}, max_memory=1000)
+
+
+def test_small_mistakes_of_the_api_are_named():
+    planar = servodae.models.planar()
+    for kw, words in (
+        (dict(chunk=-2), "chunk = -2"),
+        (dict(workers=0), "workers = 0"),
+        (dict(scheduler=123), "scheduler = 123"),
+        (dict(params={"m": "abc"}), "real numbers"),
+        (dict(params={"m": [1 + 2j]}), "real numbers"),
+    ):
+        with pytest.raises(servodae.ParameterError, match=words):
+            servodae.sweep(planar, "be-redundant", 0.1, **kw)
+    import sympy as sp
+
+    res = servodae.sweep(planar, "be-redundant", 0.1, params={sp.Symbol("m"): [80.0]}, keep="F_t")  # a symbol, one name
+    assert res.ok.all() and list(res.values) == ["F_t"]
+
+
+def test_the_time_estimate_is_measured_and_the_limit_can_be_raised():
+    # the estimate times one case (it was 150x too high from a per-unknown bound)
+    from servodae.studies.sweep import estimate
+
+    planar = servodae.models.planar()
+    est = estimate(planar, "be-redundant", 0.01, 200, ["F_t"], errors=False, workers=1, measure=True)
+    import time
+
+    t0 = time.perf_counter()
+    servodae.sweep(planar, "be-redundant", 0.01, params={"m": np.linspace(50, 150, 200)}, keep=["F_t"], errors=False, workers=1)
+    measured = time.perf_counter() - t0
+    assert measured / 4 < est["seconds"] < 4 * measured
+    line = assert_user_error(run_here("sweep", "planar", "--param", "m=50:150:40", "--dt", "0.01", "--max-time", "0.001"), "--max-time", "one case measured")
+    assert "cases x 301 points take about" in line
+
+
+def test_ctrl_c_stops_a_threaded_sweep_within_seconds(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s.nc"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "servodae", "sweep", "planar", "--param", "m=50:150:20000", "--dt", "0.001", "--workers", "2", "--keep", "F_t",
+         "--no-progress", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )
+    assert "sweep planar: 20000 cases" in proc.stdout.readline()  # the work has begun
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    assert time.perf_counter() - t0 < 5.0  # it waited for every queued chunk (42 s) before
+    assert proc.returncode == 130 and not out.exists() and not list(tmp_path.iterdir())

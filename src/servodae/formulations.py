@@ -68,6 +68,13 @@ def _model_key(crane, form: str) -> str:
     return model_key(crane, form, with_params=True)
 
 
+#: What a formulation keeps of its problem's values (found with them): the
+#: round-off floor's calibration, the consistent starts and the Newton start
+#: of the exact inverse (:mod:`servodae.reference`).  A view bound to other
+#: values (:meth:`Formulation.bound`) starts without them.
+_VALUE_CACHES = ("_floor_calibration", "_starts", "_newton_guess")
+
+
 class Formulation:
     """A DAE with compiled kernels, its parameter values and its inputs.
 
@@ -329,7 +336,8 @@ class Formulation:
         arguments).  ``problem`` must have the structure of this one's: a
         case of it (:func:`servodae.solving.case`)."""
         view = copy.copy(self)
-        view.__dict__.pop("_floor_calibration", None)  # measured with the other values
+        for kept in _VALUE_CACHES:  # found with the other values
+            view.__dict__.pop(kept, None)
         view.crane = view.problem = problem
         view.params = problem.param_values()
         return view

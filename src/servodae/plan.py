@@ -117,6 +117,10 @@ class PlannedProblem:
         groups = ("mu", "u") if crane.kind == "servo" else ("p", "x", "u", "lam")
         for g in groups:
             setattr(self, g, [_Named(s.name) for s in getattr(crane, g)])
+        # the one problem interface (servodae.problems.ProblemBase), by name
+        for g in ("coordinates", "driven_coordinates", "controls", "multipliers"):
+            setattr(self, g, tuple(_Named(s.name) for s in getattr(crane, g)))
+        self.output_names = tuple(crane.output_names)
         self.reference = crane.reference
         self._params = np.array(crane.param_values(), dtype=float)
         self.records = records

@@ -40,12 +40,20 @@ class _Reference:
     form: object
 
     def _guess(self) -> np.ndarray:
-        from .problems import ServoProblem
+        # made once per formulation and initial guess (symbols are made on the way)
+        key = tuple(sorted((s.name, float(v)) for s, v in self.crane.initial_guess.items()))
+        kept = self.form.__dict__.get("_newton_guess")
+        if kept is not None and kept[0] == key:
+            return kept[1].copy()
+        y = self._guess_from_initial()
+        self.form.__dict__["_newton_guess"] = (key, y.copy())
+        return y
+
+    def _guess_from_initial(self) -> np.ndarray:
         from .symbolic import derivative
 
         st = {}
-        coords = self.crane.mu if isinstance(self.crane, ServoProblem) else self.crane.p
-        for s in coords:
+        for s in self.crane.driven_coordinates:
             st[s] = self.crane.initial_guess.get(s, 1.0)
             st[derivative(s)] = 0.0
             st[derivative(s, 2)] = 0.0
@@ -133,9 +141,20 @@ class FlatReference(_Reference):
             w = np.linspace(0.0, 1.0, START_PATH)
             path = g_from[None, :] * (1 - w[:, None]) + g0[None, :] * w[:, None]
             path[-1] = g0
-            Y, _ = BlockSolve().integrate(self.form, w, y_from, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
+            Y, _ = BlockSolve().solve(self.form, w, y_from, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
             self._moved_guess = Y[-1]
         return self._moved_guess.copy()
+
+    def start(self, form, t0: float) -> np.ndarray:
+        """As :meth:`_Reference.start`, kept with the flat formulation: the
+        consistent start depends on the problem's data, not on the step
+        size, and every solve of the problem (another ``dt``, the round-off
+        floor's calibration) starts there."""
+        key = (form.form, tuple(form.variable_names), float(t0))
+        starts = self.form.__dict__.setdefault("_starts", {})
+        if key not in starts:
+            starts[key] = super().start(form, t0)
+        return starts[key].copy()
 
     def solve(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unknowns of (13) at times ``t``; returns ``(t, Y, gam)``."""
@@ -174,7 +193,7 @@ class FlatReference(_Reference):
         mod = form.kernels.module
         what = "flat reference (13a)-(13d)"
         if not mod.NBLK:  # Newton on the whole system: no block structure to continue
-            return BlockSolve().integrate(form, grid, guess, gam, what=what)[0]
+            return BlockSolve().solve(form, grid, guess, gam, what=what)[0]
         Y = np.empty((grid.size, form.n))
         info, finfo, st = np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros(3, dtype=np.int64)
         BlockSolve()._blocks(form, grid, gam, guess, Y, info, finfo, st)

@@ -64,7 +64,7 @@ class Solution:
         """Column order: ``t``, crane and load coordinates, controls,
         multipliers, velocities, then the rest (dummies, minimal coordinates)."""
         c = self.problem
-        coords, multipliers = _coordinates(c), _multipliers(c)
+        coords, multipliers = tuple(c.coordinates), tuple(c.multipliers)
         head = [s.name for s in (*coords, *c.u, *multipliers)] + [f"{s.name}_dot" for s in coords]
         head = [n for n in head if n in self.values]
         rest = [n for n in self.values if n not in head]
@@ -260,7 +260,7 @@ class Solution:
         )
         if self.stats is not None and getattr(self.stats, "steps", 0):
             head += f", {self.stats.steps} steps, {self.stats.newton_iterations} Newton iterations"
-        coords = [s.name for s in _coordinates(c)]
+        coords = [s.name for s in c.coordinates]
         names = [n for n in [s.name for s in c.u] + coords if n in self]
         try:
             ref = None if exact else self.reference()
@@ -321,23 +321,6 @@ class Solution:
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi)
         return base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _coordinates(problem) -> tuple:
-    """``problem.coordinates``; a :class:`~servodae.plan.PlannedProblem`
-    keeps its problem's groups under their own names (``p, x`` or ``mu``)."""
-    try:
-        return tuple(problem.coordinates)
-    except AttributeError:
-        return (*getattr(problem, "p", ()), *getattr(problem, "x", ()), *getattr(problem, "mu", ()))
-
-
-def _multipliers(problem) -> tuple:
-    """``problem.multipliers`` (``lam`` of a planned crane)."""
-    try:
-        return tuple(problem.multipliers)
-    except AttributeError:
-        return tuple(getattr(problem, "lam", ()))
 
 
 def _need(module: str):

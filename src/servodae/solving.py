@@ -69,7 +69,7 @@ def _method_specs() -> dict[str, MethodSpec]:
     from .reductions import REDUCTIONS
 
     # made again when a registry changes (a reduction or integrator registered at run time)
-    key = (tuple((form, tuple(red.methods.items())) for form, red in REDUCTIONS.items()), tuple((k, id(v)) for k, v in INTEGRATORS.items()))
+    key = (tuple((form, id(red), len(red.methods)) for form, red in REDUCTIONS.items()), tuple((k, id(v)) for k, v in INTEGRATORS.items()))
     if _SPECS.get("key") != key:
         _SPECS["key"], _SPECS["specs"] = key, _build_specs(REDUCTIONS)
     return _SPECS["specs"]
@@ -208,7 +208,8 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
         _check_initial(f, y0, initial)
     gam = f.jets(t)
     try:
-        Y, stats = integ.integrate(f, t, y0, gam)
+        # an algebraic solver on a form of its own: pointwise from the consistent start
+        Y, stats = integ.solve(f, t, y0, gam) if integ.kind == "algebraic" else integ.integrate(f, t, y0, gam)
     except IntegrationFailure as failure:
         if failure.status is Status.CONDITION_FAILED:
             # the exact solution decides: an infeasible path or a Newton jump

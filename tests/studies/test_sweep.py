@@ -190,6 +190,7 @@ def test_a_case_is_the_solve_of_that_case_on_a_coarse_grid(planar):
     # solve (Newton jumps to the mirror branch l -> -l without it): the sweep
     # used to refuse all three cases ("rope length l is not positive at t = 3 s")
     masses = [50.0, 100.0, 150.0]
+    servodae.solve(planar, "be-redundant", dt=0.5)  # the problem's own start is kept: not the cases'
     for dt, method in ((0.5, "be-redundant"), (1.0, "be-redundant"), (0.5, "flat")):
         res = sweep(planar, method, dt, params={"m": masses})
         assert res.status.tolist() == ["ok"] * 3, res.reason

@@ -15,28 +15,45 @@ import argparse
 import math
 import os
 
-__all__ = ["add_sweep_parser", "parse_range", "cmd_sweep"]
+__all__ = ["add_sweep_parser", "parse_range", "cmd_sweep", "Values"]
 
-#: Per step and case, the work of the exact inverse beside the method (measured: about as much as backward Euler).
-ERRORS_FACTOR = 2.0
+class Values:
+    """The values of one swept axis, counted before they are made: a range
+    ``START:STOP:COUNT`` of a hundred million values is refused by the size
+    of the sweep it would give, not after enumerating it."""
+
+    def __init__(self, start: float, stop: float, count: int):
+        self.start, self.stop, self.count = start, stop, count
+
+    def values(self) -> list[float]:
+        if self.count == 1:
+            return [self.start]
+        return _linspace(self.start, self.stop, self.count)
+
+    def __eq__(self, other):
+        return list(other) == self.values() if isinstance(other, list) else NotImplemented
+
+    def __repr__(self) -> str:
+        return f"Values({self.start:g}:{self.stop:g}:{self.count})"
 
 
-def parse_range(text: str, what: str) -> list[float]:
-    """``"a"`` -> ``[a]``; ``"a:b:n"`` -> ``n`` values from ``a`` to ``b``; ``"a,b,c"`` is not a range."""
+def parse_range(text: str, what: str) -> Values:
+    """``"a"`` -> one value ``a``; ``"a:b:n"`` -> ``n`` values from ``a`` to ``b``
+    (:class:`Values`, counted, made by ``values()``); ``"a,b,c"`` is not a range."""
     parts = text.split(":")
     try:
         if len(parts) == 1:
-            vals = [float(parts[0])]
+            vals = Values(float(parts[0]), float(parts[0]), 1)
         elif len(parts) == 3:
-            a, b, n = float(parts[0]), float(parts[1]), parts[2]
+            a, b, n = float(parts[0]), float(parts[1]), parts[2].strip()
             if not n.isdigit() or int(n) < 1:
                 raise argparse.ArgumentTypeError(f"{what}: the number of values in {text!r} must be a positive integer, e.g. 50:200:16")
-            vals = [float(v) for v in _linspace(a, b, int(n))]
+            vals = Values(a, b, int(n))
         else:
             raise ValueError
     except ValueError:
         raise argparse.ArgumentTypeError(f"{what}: expected a number or a range START:STOP:COUNT such as 50:200:16, got {text!r}") from None
-    if not all(math.isfinite(v) for v in vals):
+    if not (math.isfinite(vals.start) and math.isfinite(vals.stop)):
         raise argparse.ArgumentTypeError(f"{what}: values must be finite numbers, got {text!r}")
     return vals
 
@@ -97,11 +114,13 @@ def add_sweep_parser(sub, cli) -> None:
     p.add_argument("--out", metavar="FILE.nc", help="write the study as netCDF")
     p.add_argument("--plot", metavar="FILE.png", help="envelope of every control and its peak over the grid; .png, .svg or .pdf")
     p.add_argument("--no-progress", action="store_true", help="do not show the progress bar on stderr")
+    p.add_argument("--max-time", type=cli._positive_float("--max-time"), default=None, metavar="SECONDS",
+                   help="refuse a sweep estimated to take longer (default: one hour; the estimate times one case)")
     p.set_defaults(func=lambda args: cmd_sweep(args, cli))
 
 
 def _maneuvers(problem, start, end, option_names=("--from", "--to")):
-    comps = [s.name for s in (problem.x if hasattr(problem, "x") else problem.gamma)]
+    comps = list(problem.output_names)
     out = {}
     for opt, spec, key in zip(option_names, (start, end), ("start", "end")):
         if spec is None:
@@ -141,39 +160,54 @@ def cmd_sweep(args, cli) -> int:
         raise cli.UserError(f"--param {twice[0]} is given twice; give each parameter once")
     if problem.reference is None:
         raise cli.UserError(f"model {args.model} has no reference trajectory; give problem() a reference=... (e.g. servodae.rest_to_rest)")
-    params = dict(args.param)
     maneuvers = _maneuvers(problem, args.start, args.end)
     keep = None
     if args.keep:
         keep = [k.strip() for k in args.keep.split(",") if k.strip()]
-    ncases = int(np.prod([len(v) for v in params.values()] + [len(v) for m in maneuvers.values() for v in m.values()]))
+        if args.plot:
+            missing = [c.name for c in problem.u if c.name not in keep]
+            if missing:  # before the sweep, not after it
+                raise cli.UserError(f"--plot draws every control, but --keep leaves out {', '.join(missing)}; keep them too (--keep {','.join(keep + missing)})")
+    counts = [v.count for v in dict(args.param).values()] + [v.count for m in maneuvers.values() for v in m.values()]
+    ncases = math.prod(counts)  # Python integers: no overflow, nothing enumerated yet
     est = estimate(problem, args.method, args.dt, ncases, keep)
     nw = args.workers or os.cpu_count() or 1
-    per_step = cli._unknowns(problem) * cli.SECONDS_PER_UNKNOWN * (1 if args.no_errors else ERRORS_FACTOR)
-    secs = est["steps"] * per_step / nw
     need = est["bytes"] * 1.5  # the result and its copy in the dataset
     limit = cli._memory_limit()
-    if need > limit or secs > cli.TIME_LIMIT:
+    max_time = cli.TIME_LIMIT if args.max_time is None else args.max_time
+    if need > limit:
         raise cli.UserError(
-            f"{ncases} cases x {est['points']} points need about {cli._size(need)} of memory and {cli._time(secs)} "
-            f"(limits {cli._size(limit)}, {cli._time(cli.TIME_LIMIT)}); sweep fewer values, a larger --dt, or keep "
-            "fewer quantities (--keep F_t,M_w; SERVODAE_MEMORY_LIMIT=GB raises the memory limit)"
+            f"{ncases} cases x {est['points']} points need about {cli._size(need)} of memory (limit {cli._size(limit)}); "
+            "sweep fewer values, a larger --dt, or keep fewer quantities (--keep F_t,M_w; SERVODAE_MEMORY_LIMIT=GB raises the limit)"
         )
+    # the time from one case solved by the path every case takes (kernels loaded first)
+    secs = estimate(problem, args.method, args.dt, ncases, keep, errors=not args.no_errors, workers=nw, measure=True)["seconds"]
+    if secs > max_time:
+        raise cli.UserError(
+            f"{ncases} cases x {est['points']} points take about {cli._time(secs)} on {nw} threads (one case measured), "
+            f"more than the limit of {cli._time(max_time)}; sweep fewer values or a larger --dt, or raise the limit (--max-time SECONDS)"
+        )
+    params = {k: v.values() for k, v in args.param}
+    maneuvers = {e: {c: v.values() for c, v in m.items()} for e, m in maneuvers.items()}
     print(
         f"sweep {problem.name}: {ncases} cases x {est['points']} points with {args.method} at dt = {args.dt:g} s; "
-        f"estimate at most {cli._time(secs)} on {nw} {'Dask workers' if args.scheduler else 'threads'} and {cli._size(need)} of memory",
+        f"estimate about {cli._time(secs)} on {nw} {'Dask workers' if args.scheduler else 'threads'} and {cli._size(need)} of memory",
         flush=True,
     )
     scheduler = args.scheduler
     if scheduler is not None and scheduler != "local" and "://" not in scheduler:
         raise cli.UserError(f"--scheduler {scheduler!r}: give 'local' or a scheduler address such as tcp://127.0.0.1:8786")
+    import time
+
+    t_start = time.perf_counter()
     res = sweep(
         problem, args.method, args.dt, params=params, maneuvers=maneuvers, keep=keep, errors=not args.no_errors,
         workers=args.workers, scheduler=scheduler, progress=not args.no_progress,
     )
+    elapsed = time.perf_counter() - t_start
     ds = res.to_dataset()
     ok = res.ok
-    lines = [f"solved {int(ok.sum())} of {ok.size} cases"]
+    lines = [f"solved {int(ok.sum())} of {ok.size} cases in {cli._time(elapsed)}"]
     for st in sorted(set(res.status) - {"ok"}):
         sel = np.flatnonzero(res.status == st)
         lines.append(f"  {sel.size} {st}: e.g. case {sel[0]}: {res.reason[sel[0]]}")

@@ -51,7 +51,6 @@ from ..errors import (
 )
 from ..formulations import formulation
 from ..integrators import IntegrationFailure, get_integrator
-from ..problems import CraneProblem
 from ..reference import FlatReference, exact_reference
 from ..solving import METHOD_SPECS, _check_reference_once, _integrate_on, case, default_method, time_grid
 from ..symbolic import matrix_function
@@ -67,7 +66,10 @@ STATUSES = ("ok", "parameter", "infeasible", "assumption", "newton", "singular",
 
 
 def _values(name: str, v) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(v, dtype=float))
+    try:
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError(f"sweep values of {name} must be real numbers, got {v!r}") from None
     if a.ndim != 1 or a.size == 0:
         raise ParameterError(f"sweep values of {name} must be a non-empty 1-d sequence, got shape {np.shape(v)}")
     bad = np.flatnonzero(~np.isfinite(a))
@@ -77,11 +79,9 @@ def _values(name: str, v) -> np.ndarray:
 
 
 def _component_names(problem) -> list[str]:
-    """Names of the reference components: the load coordinates of a crane,
-    the servo outputs' names of a servo problem."""
-    if isinstance(problem, CraneProblem):
-        return [s.name for s in problem.x]
-    return [s.name for s in problem.gamma]
+    """Names of the reference components: the problem's outputs (the load
+    coordinates of a crane, the servo outputs of a servo problem)."""
+    return list(problem.output_names)
 
 
 def _axes(problem, params, maneuvers) -> list[tuple[str, str, object]]:
@@ -90,10 +90,12 @@ def _axes(problem, params, maneuvers) -> list[tuple[str, str, object]]:
     axes = []
     known = [s.name for s in problem.param_symbols]
     for k, v in (params or {}).items():
-        if k not in known:
+        k = getattr(k, "name", k)  # a parameter symbol stands for its name
+        if not isinstance(k, str) or k not in known:
             raise ParameterError(f"unknown parameter {k!r} in the sweep; the parameters of {problem.name!r} are {', '.join(known)}")
         axes.append(("param", k, _values(k, v)))
     comps = _component_names(problem)
+    aliases = dict(zip((s.name for s in problem.gamma), comps))  # a component also by its reference symbol (y1_d)
     man = dict(maneuvers or {})
     unknown = set(man) - {"start", "end"}
     if unknown:
@@ -105,6 +107,7 @@ def _axes(problem, params, maneuvers) -> list[tuple[str, str, object]]:
             continue
         if isinstance(spec, Mapping):
             for c, v in spec.items():
+                c = aliases.get(c, c)
                 if c not in comps:
                     raise ParameterError(f"maneuvers[{end!r}] names {c!r}; the components of the reference of {problem.name!r} are {', '.join(comps)}")
                 axes.append((end, c, _values(f"{c}_{end}", v)))
@@ -250,11 +253,8 @@ class _Engine:
     def _mass_checks(self):
         """Mass matrices at the initial guess as vectorized functions of the parameters."""
         p = self.problem
-        self.mass = []
-        if isinstance(p, CraneProblem):
-            pt = {s: p.initial_guess.get(s, 1.0) for s in p.q}
-            for label, blk in (("M1", p.M1), ("M2", p.M2)):
-                self.mass.append((label, matrix_function(p.param_symbols, blk.xreplace(pt))))
+        pt = {s: p.initial_guess.get(s, 1.0) for s in p.coordinates}
+        self.mass = [(label, matrix_function(p.param_symbols, blk.xreplace(pt))) for label, blk in p._mass_blocks()]
 
     def _factor_checks(self):
         """The reference-only factors of det H_bar (Assumption 1), vectorized."""
@@ -263,7 +263,7 @@ class _Engine:
         self._factor_seen = {}
         p = self.problem
         self.ngam = len(p.gamma_symbols)
-        if not isinstance(p, CraneProblem):
+        if not p.multipliers:  # Assumption 1's det H_bar is of the constraint forces
             return
         from ..analysis.assumption1 import det_factors
         from ..analysis.feasibility import _force_condition
@@ -313,10 +313,11 @@ class _Engine:
         return None
 
     # -- one chunk of cases -------------------------------------------------------
-    def run(self, par: np.ndarray, start: np.ndarray, end: np.ndarray, out: dict | None = None) -> dict:
+    def run(self, par: np.ndarray, start: np.ndarray, end: np.ndarray, out: dict | None = None, stop=None) -> dict:
         """Solve the cases ``par[k], start[k], end[k]``; arrays by name, with
         ``status``, ``reason``, ``newton`` and ``err_<name>`` per case
-        (``out``: arrays (K, T) by name to write the values into)."""
+        (``out``: arrays (K, T) by name to write the values into; ``stop``:
+        a :class:`threading.Event` that ends the chunk before its next case)."""
         K, T = par.shape[0], self.t.size
         if out is None:
             out = {n: np.empty((K, T)) for n in self.keep}
@@ -326,6 +327,8 @@ class _Engine:
         errs = {n: np.full(K, np.nan) for n in self.err_names}
         bad_par = self.check_params(par)
         for k in range(K):
+            if stop is not None and stop.is_set():
+                raise _Stopped()
             try:
                 if bad_par[k] is not None:
                     raise ParameterError(bad_par[k])
@@ -377,6 +380,10 @@ class _Engine:
             for n in self.err_names:
                 errs[n][k] = float(np.max(np.abs(sol[n] - ref[n])))
         return sol.stats
+
+
+class _Stopped(Exception):
+    """The sweep was interrupted: the remaining cases of a chunk are not started."""
 
 
 class _CaseFailure(Exception):
@@ -467,16 +474,44 @@ class SweepResult:
         return to_dataset(self)
 
 
-def estimate(problem, method: str, dt: float, ncases: int, keep=None, t_end=None) -> dict:
+def estimate(problem, method: str, dt: float, ncases: int, keep=None, t_end=None, *, errors: bool = True, workers: int | None = None,
+             measure: bool = False) -> dict:
     """Memory of the result and arithmetic of a sweep, before it runs:
-    ``{"points": T, "bytes": ..., "steps": ...}``."""
+    ``{"points": T, "bytes": ..., "steps": ...}`` (Python integers: a grid
+    of any size is counted, never enumerated).
+
+    With ``measure=True`` also ``"seconds"``: the wall time of the sweep on
+    ``workers`` threads (default: the cores), from one solve of the problem
+    itself timed by the path every case takes (after a first, untimed solve
+    that loads the kernels), with its exact inverse on the grid when
+    ``errors``.  The cases of a sweep differ in their values only, so they
+    cost about the same; the threads scale by :data:`THREAD_EFFICIENCY`.
+    """
     t = time_grid(problem.reference, dt, t_end)
-    if keep is None:
-        spec = METHOD_SPECS[method]
-        n = len(formulation(problem, spec.form).names)
-    else:
-        n = len(keep)
-    return {"points": t.size, "bytes": 8 * ncases * t.size * n, "steps": ncases * (t.size - 1)}
+    spec = METHOD_SPECS[method]
+    n = len(formulation(problem, spec.form).names) if keep is None else len(keep)
+    ncases = int(ncases)
+    out = {"points": int(t.size), "bytes": 8 * ncases * int(t.size) * n, "steps": ncases * (int(t.size) - 1)}
+    if measure:
+        import time
+
+        integ = get_integrator(spec.integrator)
+        best = math.inf
+        for k in range(3):
+            t_start = time.perf_counter()
+            sol = _integrate_on(case(problem), integ, spec.form, t)  # as a case: nothing of the problem's own solves kept
+            if errors and integ.kind != "algebraic":
+                sol._exact(t)
+            if k:
+                best = min(best, time.perf_counter() - t_start)
+        nw = max(1, int(workers or os.cpu_count() or 1))
+        out["seconds"] = best * ncases / (1 + (nw - 1) * THREAD_EFFICIENCY)
+    return out
+
+
+#: What a second thread adds to the first (measured: 10,000 rotary cases on
+#: two cores ran 1.8x faster than on one, bench/sweep.py).
+THREAD_EFFICIENCY = 0.8
 
 
 def sweep(
@@ -494,6 +529,7 @@ def sweep(
     chunk: int | None = None,
     scheduler=None,
     progress=None,
+    max_memory: float | None = None,
 ) -> SweepResult:
     """Solve ``problem`` with ``method`` for many parameter sets and maneuvers.
 
@@ -538,6 +574,10 @@ def sweep(
     progress : callable or bool, optional
         ``progress(n)`` is called with the number of cases done after each
         chunk; ``True`` shows a tqdm progress bar.
+    max_memory : float, optional
+        Refuse (:class:`~servodae.ParameterError`, before any case is made)
+        a sweep whose result needs more bytes; default: 80 % of the
+        machine's memory.
 
     Returns
     -------
@@ -558,8 +598,18 @@ def sweep(
     if method not in METHOD_SPECS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
     t = time_grid(problem.reference, dt, t_end)
+    if isinstance(keep, str):
+        keep = [keep]  # one name, not its characters
+    for name, value in (("workers", workers), ("chunk", chunk)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1):
+            raise ParameterError(f"{name} = {value!r} must be a positive integer (or None for the default)")
+    if scheduler is not None and not isinstance(scheduler, str) and not hasattr(scheduler, "submit"):
+        raise ParameterError(
+            f"scheduler = {scheduler!r} is not a scheduler: give None (threads), 'local', an address 'tcp://host:port' or a distributed.Client"
+        )
     _check_reference_once(problem)  # model and reference checks, once
     axes = _axes(problem, params, maneuvers)
+    _check_size(problem, method, t, axes, grid, keep, max_memory)
     par, start, end, _, sizes = _cases(problem, axes, grid)
     vary = any(kind != "param" for kind, _, _ in axes)
     plan = _Plan(problem, method, t, None if keep is None else tuple(keep), bool(errors), vary)
@@ -608,25 +658,62 @@ def sweep(
     )
 
 
+def _physical_memory() -> float:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 16e9
+
+
+def _check_size(problem, method, t, axes, grid, keep, max_memory) -> None:
+    """Count the cases with Python integers (four axes of 65536 values are
+    2^64 cases, which int64 takes for 0) and refuse a result that cannot fit
+    before anything is enumerated."""
+    sizes = [_axis_len(a) for a in axes]
+    ncases = math.prod(sizes) if grid else (sizes[0] if sizes else 1)
+    spec = METHOD_SPECS[method]
+    nkeep = len(formulation(problem, spec.form).names) if keep is None else len(keep)
+    need = 8 * ncases * (int(t.size) * nkeep + len(problem.param_symbols) + 2 * problem.a)
+    limit = 0.8 * _physical_memory() if max_memory is None else float(max_memory)
+    if need > limit:
+        gb = need / 1e9
+        raise ParameterError(
+            f"the sweep has {ncases} cases x {t.size} points x {nkeep} quantities: its result needs "
+            f"{gb:.3g} GB, more than the {limit / 1e9:.3g} GB allowed (max_memory); sweep fewer values, "
+            "a larger dt, or keep fewer quantities (keep=[...])"
+        )
+
+
 def _run_threads(eng, par, start, end, bounds, nw, report) -> list:
     # every chunk writes into its rows of the result: no copy of the whole at the end
     values = {n: np.empty((par.shape[0], eng.t.size)) for n in eng.keep}
     parts = [None] * len(bounds)
 
+    stop = threading.Event()
+
     def run(a, b):
-        return eng.run(par[a:b], start[a:b], end[a:b], {n: v[a:b] for n, v in values.items()})
+        return eng.run(par[a:b], start[a:b], end[a:b], {n: v[a:b] for n, v in values.items()}, stop)
 
     if nw == 1 or len(bounds) == 1:
         for i, (a, b) in enumerate(bounds):
             parts[i] = run(a, b)
             report(b - a)
     else:
-        with ThreadPoolExecutor(nw) as pool:
+        pool = ThreadPoolExecutor(nw)
+        try:
             futs = {pool.submit(run, a, b): i for i, (a, b) in enumerate(bounds)}
             for fut in as_completed(futs):
                 i = futs[fut]
                 parts[i] = fut.result()
                 report(bounds[i][1] - bounds[i][0])
+        except BaseException:
+            # Ctrl-C, SIGTERM (raised like it by the command line), a failure:
+            # the queued chunks are dropped and the running ones end after
+            # their current case, instead of the pool waiting for every chunk
+            stop.set()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
     parts[0] = dict(parts[0], values=values, whole=True)
     return parts
 

@@ -99,32 +99,16 @@ class FlatReference(_Reference):
     """
 
     def __init__(self, crane):
-        from .problems import CraneProblem, ServoProblem
-
-        if isinstance(crane, ServoProblem):
-            if crane.reference is None:
-                raise ModelError("the problem has no reference trajectory")
-            self.crane = crane
-            self.form = formulation(crane, "flat")
-            if self.form.nq:
-                raise ModelError(
-                    f"{crane.name!r} is not differentially flat: its index-1 form keeps internal dynamics in "
-                    f"{', '.join(self.form.variable_names[: self.form.nq])} (Remark 6); servodae cannot yet "
-                    "compute the exact inverse of such servo problems in minimal coordinates"
-                )
-            return
-        if not isinstance(crane, CraneProblem):
-            raise ModelError(f"the exact inverse needs a CraneProblem or a ServoProblem; got {type(crane).__name__}")
-        if crane.a != len(crane.p):
-            raise ModelError(
-                f"the flat reference needs a = n - a (got a = {crane.a}, n - a = {len(crane.p)}); "
-                "with a < n - a the index-1 form keeps internal dynamics (Remark 6): servodae derives it (flat_form) "
-                "but cannot yet compute the consistent start or integrate such problems"
-            )
-        if crane.reference is None:
-            raise ModelError("the problem has no reference trajectory")
+        if getattr(crane, "reference", None) is None:
+            raise ModelError(f"the exact inverse needs a problem with a reference trajectory; got {crane!r}")
         self.crane = crane
         self.form = formulation(crane, "flat")
+        if self.form.nq:
+            raise ModelError(
+                f"{crane.name!r} is not differentially flat: its index-1 form keeps internal dynamics in "
+                f"{', '.join(self.form.variable_names[: self.form.nq])} (Remark 6); its exact inverse is "
+                "servodae.reference.exact_reference(problem), the index-1 form integrated (InternalDynamicsReference)"
+            )
 
     def _guess(self) -> np.ndarray:
         """Newton's start at ``t0``: from the initial guess, or, for a case
@@ -312,33 +296,31 @@ def _continuation(form, t, gam, guess, cols, level, budget, first=None, parent=n
 
 
 def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
-    """Consistent values ``symbol -> value`` from row ``k`` of the flat
-    solution ``vals`` (by name) and the reference jets at that time."""
-    from .problems import ServoProblem
+    """Consistent values ``symbol -> value`` from row ``k`` of the exact
+    inverse ``vals`` (by name) and the reference jets at that time: the
+    driven coordinates with their derivatives from ``vals`` (``_hat``,
+    ``_tilde``: the dummies of the minimal extension), the coordinates the
+    servo constraints prescribe (a crane's load, ``x = gamma``) from the
+    jets, the controls and multipliers, and the minimal coordinates of a
+    coordinate map (15)."""
     from .symbolic import derivative
 
     st = {}
-    if isinstance(crane, ServoProblem):
-        for s in crane.mu:
-            st[s] = vals[s.name][k]
-            st[derivative(s)] = (vals[s.name + "_hat"] if s.name + "_hat" in vals else vals[s.name + "_dot"])[k]
-            if s.name + "_tilde" in vals:  # not for the internal dynamics, differential in the last round
-                st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
-        for s in crane.u:
-            st[s] = vals[s.name][k]
-        return st
-    for s in crane.p:
+    driven = tuple(crane.driven_coordinates)
+    for s in driven:
         st[s] = vals[s.name][k]
         st[derivative(s)] = (vals[s.name + "_hat"] if s.name + "_hat" in vals else vals[s.name + "_dot"])[k]
-        if s.name + "_tilde" in vals:  # not for the internal dynamics, differential in (13)
+        if s.name + "_tilde" in vals:  # not for the internal dynamics, differential in the last round
             st[derivative(s, 2)] = vals[s.name + "_tilde"][k]
-    jets = np.asarray(jets).reshape(-1, crane.a)
-    for i, s in enumerate(crane.x):
-        for j in range(3):
-            st[derivative(s, j)] = jets[j, i]
-    for s in crane.u + crane.lam:
+    prescribed = [s for s in crane.coordinates if s not in driven]  # x = gamma of the crane form (2c)
+    if prescribed:
+        jets = np.asarray(jets).reshape(-1, crane.a)
+        for i, s in enumerate(prescribed):
+            for j in range(3):
+                st[derivative(s, j)] = jets[j, i]
+    for s in tuple(crane.controls) + tuple(crane.multipliers):
         st[s] = vals[s.name][k]
-    if crane.minimal is not None:
+    if getattr(crane, "minimal", None) is not None:
         mu = crane.minimal[0]
         Q = np.array([[st[derivative(s, j)] for s in crane.q] for j in range(3)])[:, :, None]
         guess = np.array([[crane.initial_guess.get(s, 0.0)] for s in mu])
@@ -728,10 +710,6 @@ def exact_reference(problem, initial: dict | None = None):
     keeps differential coordinates."""
     if getattr(problem, "planned", False):  # a problem of a solve plan: flat, its reference kept
         return problem.exact_reference()
-    from .problems import CraneProblem, ServoProblem
-
-    if isinstance(problem, CraneProblem) and problem.a < len(problem.p):
-        return InternalDynamicsReference(problem, initial)
-    if isinstance(problem, ServoProblem) and formulation(problem, "flat").nq:  # not flat: internal dynamics
+    if formulation(problem, "flat").nq:  # not flat: the index-1 form keeps internal dynamics (Remark 6)
         return InternalDynamicsReference(problem, initial)
     return FlatReference(problem)

@@ -7,6 +7,7 @@ libraries with ``ctypes`` and pays for neither.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -16,7 +17,7 @@ import threading
 import warnings
 from pathlib import Path
 
-from ..cachedir import CacheWarning
+from ..cachedir import CacheWarning, write_entry
 from ..io import atomic_path, write_text
 
 __all__ = ["c_compiler", "compile_c", "load_library", "C_OPT_LIMIT"]
@@ -67,48 +68,99 @@ def c_compiler() -> str | None:
 def compile_c(cc: str, src: str, lib: Path, sums: Path) -> str | None:
     """Compile ``src`` into the shared library ``lib`` (atomically; its
     SHA-256 is written to ``sums`` first, so that another process that finds
-    the library finds its checksum too); the compiler's complaint when it
-    fails.  ``-O2`` (``-O0`` above :data:`C_OPT_LIMIT` characters) without
-    ``-ffast-math``: IEEE arithmetic as in the Numba functions
-    (``error_model='numpy'``), so that the loops' checks for non-finite
-    values see what happened."""
+    the library finds its checksum too); the compiler's complaint, or the
+    error of writing ``lib``, when that fails.  ``-O2`` (``-O0`` above
+    :data:`C_OPT_LIMIT` characters) without ``-ffast-math``: IEEE arithmetic
+    as in the Numba functions (``error_model='numpy'``), so that the loops'
+    checks for non-finite values see what happened."""
+    try:
+        _write_library(lib, sums, _compiled(cc, src, lib.stem))
+    except (OSError, RuntimeError, subprocess.SubprocessError) as e:
+        return " ".join(str(e).split())[:300]
+    return None
+
+
+def _compiled(cc: str, src: str, stem: str) -> bytes:
+    """The shared library of ``src``, compiled in a temporary directory (so
+    that a full cache is an ``OSError`` of writing it, not a compiler's
+    complaint); ``RuntimeError`` with the compiler's last line."""
     with tempfile.TemporaryDirectory(prefix="servodae-cc-") as d:
-        c_file = Path(d) / (lib.stem + ".c")
+        c_file, built = Path(d) / (stem + ".c"), Path(d) / (stem + ".so")
         c_file.write_text(src)
-        try:
-            with atomic_path(lib) as tmp:
-                opt = "-O2" if len(src) <= C_OPT_LIMIT else "-O0"
-                res = subprocess.run([cc, opt, *C_FLAGS, "-o", str(tmp), str(c_file), "-lm"], capture_output=True, text=True, timeout=600)
-                if res.returncode != 0:
-                    raise RuntimeError((res.stderr or res.stdout).strip().splitlines()[-1:] or ["failed"])
-                write_text(sums, hashlib.sha256(tmp.read_bytes()).hexdigest() + "\n")
-        except (OSError, RuntimeError, subprocess.SubprocessError) as e:
-            return " ".join(str(e).split())[:300]
+        opt = "-O2" if len(src) <= C_OPT_LIMIT else "-O0"
+        res = subprocess.run([cc, opt, *C_FLAGS, "-o", str(built), str(c_file), "-lm"], capture_output=True, text=True, timeout=600)
+        if res.returncode != 0:
+            raise RuntimeError((res.stderr or res.stdout).strip().splitlines()[-1:] or ["failed"])
+        return built.read_bytes()
+
+
+def _write_library(lib: Path, sums: Path, data: bytes) -> None:
+    with atomic_path(lib) as tmp:
+        tmp.write_bytes(data)
+        write_text(sums, hashlib.sha256(data).hexdigest() + "\n")
+
+
+def _sums(lib: Path) -> Path:
+    return lib.with_suffix(lib.suffix + ".sha256")
+
+
+def _identity(src: str, lib: Path) -> str:
+    """What the library ``lib`` of ``src`` says it is (``servodae_library_id``):
+    its file name and the SHA-256 of its source, so that a library swapped
+    with another, or replaced by one built from other code, is recognized
+    without loading it."""
+    return f"servodae library {lib.name} {hashlib.sha256(src.encode()).hexdigest()[:20]}"
+
+
+def _damage(lib: Path, sums: Path, ident: bytes) -> str | None:
+    """What is wrong with the built library ``lib``, or ``None``."""
+    try:
+        data = lib.read_bytes()
+        ok = sums.exists() and sums.read_text().strip() == hashlib.sha256(data).hexdigest()
+    except OSError as e:
+        return f"unreadable: {e.strerror}"
+    if not ok:
+        return "its SHA-256 does not match"
+    if ident + b"\0" not in data:
+        return "it does not name itself as built from this source: swapped, replaced or built by an earlier servodae"
     return None
 
 
 def load_library(src: str, lib: Path, what: str, stacklevel: int = 4):
     """``(library, None)``: the shared library ``lib`` of the C source
     ``src``, built when missing or damaged (its SHA-256, kept in
-    ``<lib>.sha256``, does not match: one :class:`CacheWarning`), loaded;
-    ``(None, why)`` without a compiler or when the build or the load fails."""
+    ``<lib>.sha256``, does not match, it does not carry its own name and
+    source hash, :func:`_identity`, or it does not load: one
+    :class:`CacheWarning`), loaded; ``(None, why)`` without a compiler or
+    when the build or the load fails.  When ``lib`` cannot be written (a
+    full disk), it is written into the temporary cache of
+    :func:`servodae.cachedir.write_entry` (one warning)."""
     import ctypes
 
     cc = c_compiler()
     if cc is None:
         return None, "no C compiler (or SERVODAE_KERNELS=numba)"
-    sums = lib.with_suffix(lib.suffix + ".sha256")
+    ident = _identity(src, lib)
+    full = src + f'\n__attribute__((used)) const char servodae_library_id[] = "{ident}";\n'
     with CC_LOCK:
-        if lib.exists():
-            ok = sums.exists() and sums.read_text().strip() == hashlib.sha256(lib.read_bytes()).hexdigest()
-            if not ok:
-                warnings.warn(f"{what} {lib} is damaged (its SHA-256 does not match); it is compiled again", CacheWarning, stacklevel=stacklevel)
-                lib.unlink(missing_ok=True)
-        if not lib.exists():
-            error = compile_c(cc, src, lib, sums)
-            if error is not None:
-                return None, f"{lib.name}: {error}"
-        try:
-            return ctypes.CDLL(str(lib)), None
-        except OSError as e:  # e.g. a library of another architecture in a shared cache
-            return None, f"{lib.name}: {e}"
+        for attempt in (1, 2):
+            why = _damage(lib, _sums(lib), ident.encode()) if lib.exists() else "missing"
+            if why != "missing" and why is not None:
+                warnings.warn(f"{what} {lib} is damaged ({why}); it is compiled again", CacheWarning, stacklevel=stacklevel)
+                with contextlib.suppress(OSError):
+                    lib.unlink()
+            if why is not None:
+                try:
+                    data = _compiled(cc, full, lib.stem)
+                    lib = write_entry(lib, lambda p: _write_library(p, _sums(p), data))
+                except (OSError, RuntimeError, subprocess.SubprocessError) as e:
+                    return None, f"{lib.name}: {' '.join(str(e).split())[:300]}"
+            try:
+                return ctypes.CDLL(str(lib)), None
+            except OSError as e:  # garbage with a matching checksum, another architecture's library
+                if attempt == 2:
+                    return None, f"{lib.name}: {e}"
+                warnings.warn(f"{what} {lib} is damaged (it does not load: {e}); it is compiled again", CacheWarning, stacklevel=stacklevel)
+                with contextlib.suppress(OSError):
+                    lib.unlink()
+    return None, f"{lib.name}: not loaded"  # pragma: no cover - the loop returns

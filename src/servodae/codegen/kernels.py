@@ -59,15 +59,19 @@ C-contiguous float64 arrays, matrices row-major):
 * ``_blk_p(k, y, gam, par, r, J)`` -- block ``k`` of the flat form.
 
 The disk cache (:func:`cache_dir`) heals itself: every generated module
-ends with a line holding the SHA-256 of the text before it, written last
-(atomically, :func:`servodae.io.write_text`), and a module whose line is
-missing or does not match -- truncated, emptied, edited -- is removed and
-generated again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
+ends with a line holding its file name (its key) and the SHA-256 of name
+and text, written last (atomically, :func:`servodae.io.write_text`), and a
+module whose line is missing or does not match -- truncated, emptied,
+edited, moved or swapped with another entry -- is removed and generated
+again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
 ``*.nbc``) of a module and a shared library that does not match the
-SHA-256 kept beside it (``k_<key>.so.sha256``); the same holds for the sealed copy of the loops
-(``loops_<sha>.py``) and its Numba files; each repair is announced by one
-:class:`CacheWarning`.  A cache directory that cannot be written is replaced
-by a private temporary one, with a warning that says what to set.
+SHA-256 kept beside it (``k_<key>.so.sha256``), does not carry its own
+name and source hash (``servodae_library_id``) or does not load; the same
+holds for the sealed copy of the loops (``loops_<sha>.py``) and its Numba
+files; each repair is announced by one :class:`CacheWarning`.  A cache
+directory that cannot be written, at the start or when an entry is written
+(a full disk), is replaced by a private temporary one, with a warning that
+names it and says what to set (:func:`servodae.cachedir.write_entry`).
 """
 
 from __future__ import annotations
@@ -80,7 +84,7 @@ import numpy as np
 import sympy as sp
 
 from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (CacheWarning: re-exported)
-from ..cachedir import sealed as _sealed
+from ..cachedir import sealed as _sealed, write_entry
 from .cbuild import C_OPT_LIMIT, c_compiler  # noqa: F401 (re-exported)
 from .loader import (  # noqa: F401 (re-exported: the loading half of this module)
     _LOADED,
@@ -462,5 +466,6 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
         return _LOADED[key]
     path = cache_dir() / f"k_{key}.py"
     if not (path.exists() and _check_entry(path)):
-        write_text(path, _sealed(kernel_source(dae, outputs, cond_exprs)))
+        text = kernel_source(dae, outputs, cond_exprs)
+        path = write_entry(path, lambda p: write_text(p, _sealed(text, p.name)))
     return _import(key, path, [n for n, _ in outputs], [n for n, _ in conditions])

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (cache_dir: for callers)
+from ..cachedir import STALE, write_entry
 from ..cachedir import damage as _damage, sealed as _sealed
 from ..io import write_text
 from .cbuild import c_compiler, load_library
@@ -69,9 +70,11 @@ def _check_entry(path: Path) -> bool:
     why = _damage(path)
     if why is None:
         return True
-    warnings.warn(f"kernel cache entry {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=3)
+    if why != STALE:  # an earlier servodae's entry is made again quietly
+        warnings.warn(f"kernel cache entry {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=3)
     for f in [path, *_numba_files(path), path.with_suffix(".so"), path.with_suffix(".so.sha256")]:
-        f.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # a read-only cache: written elsewhere (write_entry)
+            f.unlink(missing_ok=True)
     return False
 
 
@@ -184,8 +187,32 @@ def _import_loops(d: Path):
     tag = hashlib.sha256(text.encode()).hexdigest()[:16]
     path = d / f"loops_{tag}.py"
     if not (path.exists() and _check_entry(path)):
-        write_text(path, _sealed(text))
+        path = write_entry(path, lambda p: write_text(p, _sealed(text, p.name)))
     return _exec_module(f"servodae_loops_{tag}", path)
+
+
+#: Directories where Numba could not write its cache files (warned once each).
+_NUMBA_UNWRITABLE: set = set()
+
+
+def _numba_compile(disp, sig, path: Path) -> None:
+    """``disp.compile(sig)``; when Numba cannot write its cache files
+    beside ``path`` (a full disk: Numba raises the ``OSError`` after it has
+    compiled), the function is used from memory, with one
+    :class:`CacheWarning` per directory."""
+    try:
+        disp.compile(sig)
+    except OSError as e:
+        where = path.parent / "__pycache__"
+        if where not in _NUMBA_UNWRITABLE:
+            _NUMBA_UNWRITABLE.add(where)
+            warnings.warn(
+                f"kernel cache {where} cannot be written ({e.strerror or e}); Numba's compiled functions are kept in memory "
+                "for this run (compiled again each run): free space there or set SERVODAE_CACHE to a writable directory",
+                CacheWarning,
+                stacklevel=4,
+            )
+        disp.compile(sig)  # the overload compiled before the failed save
 
 
 def loop(name: str):
@@ -197,7 +224,7 @@ def loop(name: str):
     with _LOOP_LOCK:
         if k not in _COMPILED:
             disp = getattr(mod, name)
-            disp.compile(mod.SIGNATURES[name])
+            _numba_compile(disp, mod.SIGNATURES[name], Path(mod.__file__))
             disp.disable_compile()
             _COMPILED[k] = disp
     return _COMPILED[k]
@@ -246,7 +273,7 @@ def _first_class(mod, name: str, sig):
             addr = ctypes.cast(getattr(clib, name), ctypes.c_void_p).value
         else:
             disp = getattr(mod, name)
-            disp.compile(sig)
+            _numba_compile(disp, sig, Path(mod.__file__))
             cres = disp.overloads[sig.args]
             addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
 

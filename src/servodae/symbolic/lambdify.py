@@ -5,6 +5,7 @@ that is generated and compiled in :mod:`servodae.codegen`)."""
 from __future__ import annotations
 
 import builtins
+import contextlib
 import functools
 import hashlib
 import inspect
@@ -129,7 +130,7 @@ def _portable(fn) -> bool:
 
 def _lambdified(args: tuple, mat: sp.ImmutableMatrix):
     """``lambdify(args, list(mat), "numpy", cse=True)``, through the disk cache."""
-    from ..cachedir import CacheWarning, cache_dir, damage, sealed
+    from ..cachedir import STALE, CacheWarning, cache_dir, damage, sealed, write_entry
     from ..io import write_text
 
     key_src = "\n".join([_FORMAT, sp.__version__, np.__version__, sp.srepr(args), sp.srepr(mat)])
@@ -143,12 +144,15 @@ def _lambdified(args: tuple, mat: sp.ImmutableMatrix):
                 return env["_lambdifygenerated"]
             except Exception as e:  # a sealed file that does not run
                 why = f"it does not run: {type(e).__name__}"
-        warnings.warn(f"cached function {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=4)
-        path.unlink(missing_ok=True)
+        if why != STALE:
+            warnings.warn(f"cached function {path} is damaged ({why}); it is generated again", CacheWarning, stacklevel=4)
+        with contextlib.suppress(OSError):  # a read-only cache: written elsewhere (write_entry)
+            path.unlink(missing_ok=True)
     fn = sp.lambdify(list(args), list(mat), "numpy", cse=True)
     if _portable(fn):
+        text = inspect.getsource(fn)
         try:
-            write_text(path, sealed(inspect.getsource(fn)))
-        except OSError:  # a read-only cache: the function works all the same
+            write_entry(path, lambda p: write_text(p, sealed(text, p.name)))
+        except OSError:  # the temporary cache cannot be written either: the function works all the same
             pass
     return fn

@@ -19,6 +19,7 @@ problem is not stored.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import pickle
 import warnings
@@ -130,12 +131,13 @@ def stored(problem, what: str, build: Callable[[], _T], *, with_params: bool = F
             why = f"{type(e).__name__}: {e}"
     if why != "missing":
         warnings.warn(f"cached derivation {path} is damaged ({why}); it is derived again", CacheWarning, stacklevel=2)
-        path.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # a read-only cache: written elsewhere (write_pickle)
+            path.unlink(missing_ok=True)
     value = build()
     record = _detach(value, problem)
     if record is not None:
         try:
             write_pickle(path, record)
         except (OSError, pickle.PicklingError, TypeError, AttributeError):
-            pass  # a read-only cache, or an expression that does not pickle: derived again next time
+            pass  # no writable cache (write_pickle warned), or an expression that does not pickle: derived again next time
     return value

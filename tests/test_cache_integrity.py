@@ -296,3 +296,30 @@ def test_entries_of_an_earlier_servodae_are_made_again_quietly(tmp_path):
     q = tmp_path / "plan_x.pkl"
     q.write_bytes(b"servodae pickle sha256 " + hashlib.sha256(b"x").hexdigest().encode() + b"\nx")
     assert cachedir.read_pickle(q) == (None, "missing")
+
+
+def test_a_library_that_cannot_be_built_is_not_a_silent_fallback(fresh, monkeypatch):
+    if kernels.c_compiler() is None:
+        pytest.skip("no C compiler")
+    from servodae.codegen import loader
+
+    def fails(cc, src, stem):
+        raise RuntimeError("k.c:1: error: the compiler is broken")
+
+    monkeypatch.setattr(cbuild, "_compiled", fails)
+    monkeypatch.setattr(loader, "C_BUILD_ERROR", None)
+    with pytest.warns(cachedir.CacheWarning, match="Numba kernels are used") as rec:
+        k = kernels.compile_dae(_pushed_mass(13.0))
+    assert len(rec) == 1 and "the compiler is broken" in str(rec[0].message) and str(k.path.with_suffix(".so")) in str(rec[0].message)
+    assert k.module._LOOPS == "Numba"
+    _check_solves(k, 13.0)
+
+
+def test_a_full_loop_cache_names_its_own_variable(fresh, monkeypatch, tmp_path):
+    d = kernels.loops_dir()
+    assert d == tmp_path / "loops" != kernels.cache_dir()
+    _refuse_writes_under(monkeypatch, d, errno.ENOSPC)
+    with pytest.warns(cachedir.CacheWarning, match="SERVODAE_LOOPS_CACHE") as rec:
+        written = cachedir.write_entry(d / "loops_x.py", lambda p: io.write_text(p, "S = 3\n"))
+    assert len(rec) == 1 and str(d) in str(rec[0].message)
+    assert written.parent == kernels.loops_dir() != d and kernels.cache_dir() == fresh  # the kernels' cache stays

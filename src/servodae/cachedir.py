@@ -37,8 +37,8 @@ class CacheWarning(RuntimeWarning):
     """The kernel cache was repaired or replaced (the run goes on)."""
 
 
-#: Configured cache directory -> the directory used (itself, or a fallback).
-_CACHE_DIRS: dict[Path, Path] = {}
+#: Configured cache directory (``("loops", path)`` for :func:`loops_dir`) -> the directory used (itself, or a fallback).
+_CACHE_DIRS: dict[object, Path] = {}
 
 
 def cache_dir() -> Path:
@@ -78,7 +78,7 @@ def loops_dir() -> Path:
     """
     configured = os.environ.get("SERVODAE_LOOPS_CACHE")
     wanted = Path(configured) if configured else Path.home() / ".cache" / "servodae" / "loops"
-    key = Path("<loops>") / wanted
+    key = ("loops", wanted)
     if key not in _CACHE_DIRS:
         _CACHE_DIRS[key] = wanted if _unwritable(wanted) is None else cache_dir()
     return _CACHE_DIRS[key]
@@ -168,11 +168,11 @@ def fall_back(d: Path, error: OSError, stacklevel: int = 3) -> Path:
                       "free space there, or set SERVODAE_CACHE and TMPDIR to a writable directory")
     new = _fallback_dir()
     moved = [k for k, v in _CACHE_DIRS.items() if v == d]
-    variable = "SERVODAE_LOOPS_CACHE" if moved and all(k.parts[:1] == ("<loops>",) for k in moved) else "SERVODAE_CACHE"
+    variable = "SERVODAE_LOOPS_CACHE" if moved and all(isinstance(k, tuple) for k in moved) else "SERVODAE_CACHE"
     for k in moved:
         _CACHE_DIRS[k] = new
     if not moved:  # a directory not reached through cache_dir(): it says its own once
-        _CACHE_DIRS[Path("<unwritable>") / d] = new
+        _CACHE_DIRS[("unwritable", d)] = new
     what = "is full" if error.errno in (errno.ENOSPC, errno.EDQUOT) else "cannot be written"
     why = f"{error.strerror or error}" + (f": {Path(error.filename).name}" if error.filename else "")
     warnings.warn(

@@ -247,6 +247,13 @@ def _c_library(mod, path: Path):
         return None
     lib, error = load_library(src, path.with_suffix(".so"), "kernel library", stacklevel=5)
     if error is not None:
+        if error != C_BUILD_ERROR:  # not silently: the Numba kernels cost seconds to compile
+            warnings.warn(
+                f"kernel library {path.with_suffix('.so')} could not be built or loaded ({error}); the Numba kernels are used: "
+                "check the C compiler ($CC or cc), or set SERVODAE_KERNELS=numba to use Numba without trying",
+                CacheWarning,
+                stacklevel=5,
+            )
         C_BUILD_ERROR = error
     return lib
 

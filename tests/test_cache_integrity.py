@@ -162,6 +162,7 @@ def fresh(monkeypatch, tmp_path):
     """A new kernel cache (``tmp_path/cache``) and loop cache, looked up afresh."""
     monkeypatch.setattr(cachedir, "_CACHE_DIRS", {})
     monkeypatch.setattr(cachedir, "_FALLBACK", [], raising=False)
+    monkeypatch.setattr(cachedir, "_MOVED", set(), raising=False)
     monkeypatch.setenv("SERVODAE_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("SERVODAE_LOOPS_CACHE", str(tmp_path / "loops"))
     monkeypatch.setenv("SERVODAE_KERNELS", "c")
@@ -210,9 +211,10 @@ def test_a_full_disk_under_the_cache_falls_back_with_one_warning(fresh, monkeypa
         warnings.simplefilter("always")
         k = kernels.compile_dae(_pushed_mass(5.0))
         k2 = kernels.compile_dae(_pushed_mass(7.0))  # the temporary cache from now on: no second warning
+        late = cachedir.write_pickle(d / "sym_late.pkl", 1)  # a path taken before the move: no second warning either
     message = _one_cache_warning(rec, d)
     assert "is full" in message and "No space left on device" in message
-    assert k.path.parent != d and k.path.parent == k2.path.parent == kernels.cache_dir()
+    assert k.path.parent != d and k.path.parent == k2.path.parent == late.parent == kernels.cache_dir()
     assert k.module._LOOPS == "C"  # the library built in the temporary cache too
     _check_solves(k, 5.0)
     _check_solves(k2, 7.0)

@@ -141,6 +141,8 @@ def damage(path: Path) -> str | None:
 # -- a cache that cannot be written ----------------------------------------------------------
 #: The private directory that replaces unwritable cache directories (one per process).
 _FALLBACK: list[Path] = []
+#: The directories it replaces (warned once each: a path taken before the warning comes back).
+_MOVED: set[Path] = set()
 
 
 def _fallback_dir() -> Path:
@@ -167,6 +169,9 @@ def fall_back(d: Path, error: OSError, stacklevel: int = 3) -> Path:
         raise OSError(error.errno, f"the temporary kernel cache {d} cannot be written either ({error.strerror}); "
                       "free space there, or set SERVODAE_CACHE and TMPDIR to a writable directory")
     new = _fallback_dir()
+    if d in _MOVED:
+        return new
+    _MOVED.add(d)
     moved = [k for k, v in _CACHE_DIRS.items() if v == d]
     variable = "SERVODAE_LOOPS_CACHE" if moved and all(isinstance(k, tuple) for k in moved) else "SERVODAE_CACHE"
     for k in moved:

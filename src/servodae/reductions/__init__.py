@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from ..errors import ModelError
-from ..problems import CraneProblem, ServoProblem
+from ..problems import ConstrainedServoProblem, CraneProblem, ServoProblem
 from ..symbolic import DAE
 from ..symbolic.index import dae_index
+from .constrained import constrained_assumption, constrained_exact_form, constrained_forms, constrained_index3_form, unreduced_form
 from .crane import crane_blocks, extended_form, flat_form, hessenberg_form, index5_form, redundant_form
 from .extension import extend, null_space_basis, pivot_split, sample_point
 from .minimal import minimal_form, minimal_form_from_extended, minimal_index5_form, minimal_split
@@ -51,6 +52,11 @@ __all__ = [
     "servo_forms",
     "servo_index3_form",
     "servo_exact_form",
+    "constrained_forms",
+    "constrained_index3_form",
+    "constrained_exact_form",
+    "constrained_assumption",
+    "unreduced_form",
 ]
 
 
@@ -67,7 +73,7 @@ class Reduction:
     requires : str
         ``"crane"`` (redundant coordinates (2)), ``"minimal"`` (a
         :class:`ServoProblem`, or a crane with a coordinate map (15)),
-        ``"any"``.
+        ``"constrained"`` (a :class:`ConstrainedServoProblem`), ``"any"``.
     description : str
         What the form is, with the seed's equation numbers.
     methods : dict
@@ -95,6 +101,12 @@ class Reduction:
                 f"the {self.description} needs a crane in redundant coordinates (CraneProblem); "
                 f"got {type(problem).__name__} {getattr(problem, 'name', '')!r}"
             )
+        if self.requires == "constrained" and not isinstance(problem, ConstrainedServoProblem):
+            raise ModelError(
+                f"the {self.description} needs a servo problem with holonomic constraints in redundant coordinates "
+                f"(ConstrainedServoProblem, e.g. ConstrainedServoProblem.from_crane(crane)); got {type(problem).__name__} "
+                f"{getattr(problem, 'name', '')!r}"
+            )
         if self.requires == "minimal" and isinstance(problem, CraneProblem) and problem.minimal is None:
             raise ModelError(
                 f"the {self.description} needs minimal coordinates: give the crane model a coordinate map "
@@ -119,6 +131,8 @@ def _split(problem):
 
 
 def _minimal(problem) -> DAE:
+    if isinstance(problem, ConstrainedServoProblem):
+        return constrained_index3_form(problem)  # as for a servo problem: the round of index 3
     if isinstance(problem, ServoProblem):
         return servo_index3_form(problem)  # (21) when it has index 3, else a later round
     return minimal_form(_servo(problem), split=_split(problem))
@@ -131,12 +145,16 @@ def _minimal_index5(problem) -> DAE:
 
 
 def _flat(problem) -> DAE:
+    if isinstance(problem, ConstrainedServoProblem):
+        return constrained_exact_form(problem)
     if isinstance(problem, ServoProblem):
         return servo_exact_form(problem)
     return flat_form(problem)
 
 
 def _index5(problem) -> DAE:
+    if isinstance(problem, ConstrainedServoProblem):
+        return unreduced_form(problem)  # with its true index (3 for a fully actuated loop)
     if isinstance(problem, ServoProblem):
         return servo_forms(problem)[0]
     return index5_form(problem)
@@ -190,6 +208,13 @@ REDUCTIONS: dict[str, Reduction] = {
             # but Newton fails near rest): measured, issue 22 item 3
             max_index=5,
             instead="be-minimal or radau-minimal (minimal extension down to the round of index 3) or flat (the exact inverse)",
+        ),
+        Reduction(
+            "constrained",
+            constrained_index3_form,
+            "constrained",
+            "index-3 form of a servo problem with holonomic constraints in redundant coordinates (the round of index 3 of constrained_forms)",
+            {"be": "be-constrained", **{k: f"{k}-constrained" for k in _BDF}, "radau": "radau-constrained"},
         ),
         Reduction("index5", _index5, "any", "unreduced index-5 form (2a)-(2c)", {"be": "be-index5", "radau": "radau-index5"}),
         Reduction("extended", extended_form, "crane", "minimally extended index-3 form (4a)-(4e)"),

@@ -38,6 +38,7 @@ from .chain import chain, two_mass_chain
 from .double_pendulum import double_pendulum_crane
 from .planar import planar
 from .rotary import rotary
+from .slider_crank import slider_crank
 
 __all__ = [
     "planar",
@@ -46,6 +47,7 @@ __all__ = [
     "two_mass_chain",
     "absorber_crane",
     "double_pendulum_crane",
+    "slider_crank",
     "get",
     "CATALOGUE",
     "GRAVITY",
@@ -61,6 +63,7 @@ CATALOGUE: dict[str, Callable[..., CraneProblem | ServoProblem]] = {
     "chain": chain,
     "absorber": absorber_crane,
     "double_pendulum": double_pendulum_crane,
+    "slider_crank": slider_crank,  # a closed kinematic loop (ConstrainedServoProblem)
 }
 
 

@@ -14,6 +14,8 @@ crane with a coordinate map   (23a) = (1a) in ``mu`` through (15),   ``"minimal"
 crane (with or without map)   (2a)-(2b) in ``q = (p, x)``: index 1   ``"redundant"`` (default
                               with Baumgarte stabilization, and a    without a map)
                               projection at every restart
+:class:`ConstrainedServoProblem` ``M q'' = f + B^T u - G^T lambda``,   ``"redundant"``
+                              ``g(q) = 0`` in ``q``, the same way
 :class:`ServoProblem`         (1a) in ``mu``, an ODE                 ``"minimal"``
 ============================  =====================================  ==========================
 
@@ -41,7 +43,8 @@ it; over 60 s the load deviation is 2.2e-8 m without, 2.5e-10 m with it,
 1.6e-12 m in minimal coordinates; ``omega`` = 100 over 3 s would cost five
 times the evaluations.)  At every restart of the integrator (the ends of
 the control segments below) the state is projected back onto ``g = 0,
-G q' = 0`` (Gauss-Newton, least change).  The outputs are the load coordinates ``x``;
+G q' = 0`` (Gauss-Newton, least change).  The outputs are the problem's
+``outputs`` ``s(q)`` (a crane's load coordinates ``x``);
 the drift ``max |g|`` and ``max |G q'|`` on the report grid is returned with
 the result.  This needs neither a coordinate map nor the pivots of Remark 1.
 
@@ -268,9 +271,9 @@ class _MinimalModel(_ForwardModel):
 @dataclass(frozen=True)
 class _RedundantModel(_ForwardModel):
     """(2a)-(2b) in redundant coordinates: outputs ``M`` (``n * n``),
-    ``f + B^T u`` (``n``), ``G`` (``m * n``), ``(d/dt G) q'`` (``m``) and
-    ``g`` (``m``); ``y = (q, q_dot, u, lambda)``.  The load coordinates
-    ``x`` are the last ``a`` entries of ``q``."""
+    ``f + B^T u`` (``n``), ``G`` (``m * n``), ``(d/dt G) q'`` (``m``),
+    ``g`` (``m``) and the outputs ``s(q)`` (``a``: a crane's load
+    coordinates ``x``); ``y = (q, q_dot, u, lambda)``."""
 
     m: int = 0
     coordinates = "redundant"
@@ -337,13 +340,13 @@ class _RedundantModel(_ForwardModel):
         return x
 
     def outputs_of(self, X, par):
-        return X[:, self.nf - self.a : self.nf]
+        return self._run(X, par)[:, self.nout - self.a :]
 
     def drift(self, X, par):
         n = self.nf
         O = self._run(X, par)
         G = O[:, n * n + n : n * n + n + self.m * n].reshape(-1, self.m, n)
-        g = O[:, self.nout - self.m :]
+        g = O[:, self.nout - self.a - self.m : self.nout - self.a]
         gdot = np.einsum("tmn,tn->tm", G, X[:, n:])
         return float(np.max(np.abs(g))), float(np.max(np.abs(gdot)))
 
@@ -412,7 +415,8 @@ def forward_model(problem, coordinates: str | None = None) -> _ForwardModel:
     from .symbolic import diff_t
 
     from .codegen.kernels import compile_dae
-    from .reductions import index5_form, minimal_index5_form
+    from .reductions import REDUCTIONS, minimal_index5_form
+    from .symbolic import tidy
 
     coordinates = _coordinates(problem, coordinates)
     key = _structure_key(problem, coordinates)
@@ -434,13 +438,15 @@ def forward_model(problem, coordinates: str | None = None) -> _ForwardModel:
         q, n, m = crane.coordinates, len(crane.coordinates), len(crane.multipliers)
         qd = sp.Matrix(crane.velocities)
         rhs, M = crane.forcing, crane.mass_matrix
-        Gdqd = diff_t(crane.G, q) * qd  # (d/dt G) q', the velocity term of g''
+        G = crane.constraints.jacobian(sp.Matrix(q)).applyfunc(tidy)
+        Gdqd = diff_t(G, q) * qd  # (d/dt G) q', the velocity term of g''
         outputs = [(f"M[{i},{j}]", M[i, j]) for i in range(n) for j in range(n)]
         outputs += [(f"rhs[{s.name}]", e) for s, e in zip(q, rhs)]
-        outputs += [(f"G[{k},{j}]", crane.G[k, j]) for k in range(m) for j in range(n)]
+        outputs += [(f"G[{k},{j}]", G[k, j]) for k in range(m) for j in range(n)]
         outputs += [(f"Gdot_qdot[{k}]", Gdqd[k]) for k in range(m)]
         outputs += [(f"g[{k}]", crane.constraints[k]) for k in range(m)]
-        dae = index5_form(crane)
+        outputs += [(f"s[{name}]", e) for name, e in zip(crane.output_names, crane.outputs)]
+        dae = REDUCTIONS["index5"].build(crane)  # the unreduced form: y = (q, q_dot, u, lambda)
         model = _RedundantModel(
             compile_dae(dae, outputs).module, tuple(q), tuple(crane.controls), crane.output_names, len(dae.variables), len(outputs), m=m
         )

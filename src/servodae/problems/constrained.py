@@ -299,6 +299,12 @@ class ConstrainedServoProblem(ProblemBase):
         """``s(q)`` of (c)."""
         return self.s
 
+    @property
+    def redundant_form(self) -> ConstrainedServoProblem:
+        """The problem itself: it is in redundant coordinates, and its exact
+        inverse (the ``"flat"`` reduction) gives the exact controls."""
+        return self
+
     def to_minimal(self):
         """Refused: a closed loop has no global minimal coordinates."""
         raise ModelError(

@@ -65,7 +65,6 @@ import sympy as sp
 from .codegen.kernels import block_triangular
 from .errors import ModelError
 from .formulations import Formulation
-from .problems import ServoProblem
 from .reductions import get_reduction
 from .symbolic import DAE, derivative, symbol
 
@@ -381,7 +380,7 @@ def _add_inverse(out: CasadiExport, ca, gam, par, values: dict) -> None:
     blocks = block_triangular(dae)
     if blocks is None:
         raise ModelError(f"{dae.name}: the equations have no block-triangular structure; the exact inverse is not exported")
-    coords = list(problem.mu) if isinstance(problem, ServoProblem) else list(problem.p)
+    coords = list(problem.driven_coordinates)
     q_ref = _sym_vector(ca, "q_ref", coords)
     centres, angles = [], []  # q_ref entries -> their value at t0; the angles among the coordinates
     known = {s: values[s] for s in list(dae.input_symbols) + list(dae.param_symbols)}

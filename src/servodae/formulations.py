@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Callable, Mapping
 
 import numpy as np
 
-from .cachedir import CacheWarning, cache_dir
+from .cachedir import CacheWarning, cache_dir, write_entry
 from .codegen.loader import load_kernels
 from .io import write_text
 from .errors import ModelError
@@ -122,7 +122,7 @@ class Formulation:
         if meta is None:
             meta = self._derive()
             if meta_path is not None:
-                write_text(meta_path, json.dumps(meta))
+                write_entry(meta_path, lambda p: write_text(p, json.dumps(meta)))  # a full cache falls back with a warning
         self._bind(meta)
 
     @classmethod
@@ -150,9 +150,13 @@ class Formulation:
 
     @property
     def servo(self) -> "ServoProblem | None":
-        from .problems import ServoProblem
-
-        return self.dae.problem if isinstance(self.dae.problem, ServoProblem) else None
+        """The problem in minimal coordinates this DAE is written in (every
+        coordinate driven, no multipliers: a servo problem (1), or a crane's
+        :meth:`~servodae.CraneProblem.to_minimal`), or ``None``."""
+        p = self.dae.problem
+        if p is None or tuple(p.multipliers) or tuple(p.driven_coordinates) != tuple(p.coordinates):
+            return None
+        return p
 
     @property
     def meanings(self) -> list:
@@ -253,19 +257,16 @@ class Formulation:
 
     def _derive(self) -> dict:
         """Outputs and conditions of the problem in this DAE's unknowns, then compile."""
-        from .problems import ServoProblem
         from .symbolic import derivative
 
         crane, dae = self.crane, self.dae
         rel = self._relations()
         known = set(dae.variables)
-        if isinstance(crane, ServoProblem):
-            wanted = list(crane.mu) + list(crane.u) + [derivative(s) for s in crane.mu]
-        else:
-            wanted = list(crane.p) + list(crane.x) + list(crane.u) + list(crane.lam)
-            wanted += [derivative(s) for s in crane.p] + [derivative(s) for s in crane.x]
-            if self.servo is not None:
-                wanted += [derivative(s) for s in self.servo.mu]
+        wanted = list(crane.coordinates) + list(crane.controls) + list(crane.multipliers)
+        wanted += [derivative(s) for s in crane.coordinates]
+        minimal = self.servo
+        if minimal is not None and minimal is not crane:  # a crane's form in its minimal coordinates
+            wanted += [derivative(s) for s in minimal.coordinates]
         outputs = []
         for s in wanted:
             if s in known or s.name in [n for n, _ in outputs]:
@@ -279,7 +280,6 @@ class Formulation:
     def _relations(self) -> dict:
         import sympy as sp
 
-        from .problems import ServoProblem
         from .reductions import crane_blocks
         from .symbolic import derivative
 
@@ -288,7 +288,7 @@ class Formulation:
         for dummy, meaning in dae.dummies.items():
             rel[meaning] = dummy
         known = set(dae.variables)
-        if isinstance(crane, ServoProblem):
+        if self.servo is crane:  # the problem's own minimal coordinates: nothing to express
             return rel
         if self.servo is not None:
             mu, phi = crane.minimal

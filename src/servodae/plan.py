@@ -114,13 +114,14 @@ class PlannedProblem:
         self.name = crane.name
         self.description = getattr(crane, "description", "")
         self.a = crane.a
-        groups = ("mu", "u") if crane.kind == "servo" else ("p", "x", "u", "lam")
-        for g in groups:
-            setattr(self, g, [_Named(s.name) for s in getattr(crane, g)])
+        for g in ("p", "x", "mu", "u", "lam"):  # the groups its kind has, by their own names
+            if hasattr(crane, g):
+                setattr(self, g, [_Named(s.name) for s in getattr(crane, g)])
         # the one problem interface (servodae.problems.ProblemBase), by name
         for g in ("coordinates", "driven_coordinates", "controls", "multipliers"):
             setattr(self, g, tuple(_Named(s.name) for s in getattr(crane, g)))
         self.output_names = tuple(crane.output_names)
+        self.default_method = crane.default_method
         self.reference = crane.reference
         self._params = np.array(crane.param_values(), dtype=float)
         self.records = records

@@ -135,12 +135,6 @@ def _check_reference_once(problem) -> None:
         return  # a plan exists only for a problem whose checks passed (servodae.plan)
     from .analysis import check_feasibility
 
-    if problem.kind == "servo":
-        if problem.reference is None:
-            raise ModelError(f"problem {problem.name!r} has no reference trajectory; set one with with_reference()")
-        order = formulation(problem, "flat").gamma_order
-        problem.reference.require(order, f"the servo constraints of {problem.name!r} (index {2 * (order // 2) + 1})")
-        return
     key = (tuple(problem.param_values()), tuple(sorted((s.name, v) for s, v in problem.initial_guess.items())))
     seen = getattr(problem, "_feasible_reference", None)
     if seen is None or seen[0] is not problem.reference or seen[1] != key:
@@ -178,7 +172,7 @@ def _explain_failure(problem) -> None:
     :func:`~servodae.check_feasibility` if the path is infeasible (a rope
     length through zero, Assumption 1 failing); not for a servo problem, nor
     for a plan's problem, whose checks passed (:mod:`servodae.plan`)."""
-    if problem.kind != "servo" and not getattr(problem, "planned", False):
+    if not getattr(problem, "planned", False):
         from .analysis import check_feasibility
 
         check_feasibility(problem)
@@ -440,7 +434,7 @@ def default_method(problem) -> str:
     """Backward Euler on the index-3 form the problem has: ``be-redundant``
     (25) for a crane in redundant coordinates, ``be-minimal`` (21) for a
     servo problem in minimal coordinates."""
-    return "be-minimal" if problem.kind == "servo" else "be-redundant"
+    return problem.default_method
 
 
 def solve(problem, method: str | None = None, dt: float = 0.1, t_end: float | None = None, initial=None, strict: bool = False) -> Solution:

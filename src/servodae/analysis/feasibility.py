@@ -114,12 +114,18 @@ def _times(crane: CraneProblem, times) -> np.ndarray:
     return np.unique(t)
 
 
-def _check_reference(crane: CraneProblem) -> None:
+def _check_reference(crane) -> None:
+    """The reference is as smooth as the exact inverse needs: the order of
+    its jets in the index-1 form (the relative degree of the servo
+    constraints, 4 for the seed's cranes (13))."""
     if crane.reference is None:
         raise ModelError(f"problem {crane.name!r} has no reference trajectory; set one with with_reference()")
+    from ..formulations import formulation
+
+    order = formulation(crane, "flat").gamma_order
     crane.reference.require(
-        GAMMA_ORDER,
-        f"the servo constraints of {crane.name!r} (relative degree {GAMMA_ORDER}, used by the flat solution (13))",
+        order,
+        f"the servo constraints of {crane.name!r} (relative degree {order}, index {order + 1}, used by the exact inverse)",
     )
 
 
@@ -473,10 +479,12 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = CO
     ...
     servodae.errors.InfeasibleTrajectoryError: cable force lambda*l would turn negative at t = 0.092851 s: g + z''_d = -65.2 <= 0 at t = 0.311018 s ...
     """
-    if not isinstance(crane, CraneProblem):
-        raise ModelError(f"check_feasibility needs a CraneProblem, got {type(crane).__name__}")
+    if not hasattr(crane, "_check_physical") or not hasattr(crane, "driven_coordinates"):
+        raise ModelError(f"check_feasibility needs a problem (CraneProblem, ServoProblem), got {type(crane).__name__}")
     crane._check_physical()  # mass matrices at the initial guess (ParameterError)
     _check_reference(crane)
+    if not crane.multipliers:
+        return  # Assumption 1 and the conditions below are of the constraint forces (2a)
     t = _times(crane, times)
     jets = crane.reference_jets(t)
     _check_reference_factors(crane, t, jets)

@@ -9,7 +9,6 @@ stands for its unreduced form.  References: those of
 from __future__ import annotations
 
 from ..problems import CraneProblem, ServoProblem
-from ..reductions import index5_form, minimal_index5_form
 from ..symbolic import DAE
 from ..symbolic.index import dae_index
 
@@ -47,12 +46,12 @@ def differentiation_index(dae_or_problem: DAE | CraneProblem | ServoProblem, max
     >>> differentiation_index(servodae.redundant_form(servodae.models.planar()))
     3
     """
-    if isinstance(dae_or_problem, CraneProblem):
-        dae = index5_form(dae_or_problem)
-    elif isinstance(dae_or_problem, ServoProblem):
-        dae = minimal_index5_form(dae_or_problem)
-    elif isinstance(dae_or_problem, DAE):
+    if isinstance(dae_or_problem, DAE):
         dae = dae_or_problem
+    elif getattr(dae_or_problem, "unreduced_form", ""):
+        from ..reductions import REDUCTIONS
+
+        dae = REDUCTIONS[dae_or_problem.unreduced_form].build(dae_or_problem)  # the problem as stated
     else:
-        raise TypeError(f"differentiation_index needs a DAE, CraneProblem or ServoProblem, got {type(dae_or_problem).__name__}")
+        raise TypeError(f"differentiation_index needs a DAE or a problem (CraneProblem, ServoProblem), got {type(dae_or_problem).__name__}")
     return dae_index(dae, max_index=max_index, seed=seed)

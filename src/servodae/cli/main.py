@@ -239,7 +239,7 @@ def _line_in(exc: BaseException, path: Path) -> str:
 
 def _load_file(path: Path):
     from ..errors import ServoDAEError
-    from ..problems import CraneProblem, ServoProblem
+    from ..problems.base import ProblemBase
 
     try:
         source = path.read_text(encoding="utf-8")
@@ -281,7 +281,7 @@ def _load_file(path: Path):
             raise UserError(f"problem() in {path}, {_line_in(e, path)}{_exit_call(e)}; problem() must return a servodae.CraneProblem or ServoProblem, not exit") from None
         except Exception as e:
             raise UserError(f"problem() in {path} failed, {_line_in(e, path)}{type(e).__name__}: {_one_line(e)}") from None
-    if not isinstance(crane, (CraneProblem, ServoProblem)):
+    if not isinstance(crane, ProblemBase):
         raise UserError(
             f"problem() in {path} returned {type(crane).__name__}, not a servodae.CraneProblem or ServoProblem; "
             "build it with servodae.CraneProblem.from_energies(...) or servodae.ServoProblem.from_energies(...)"
@@ -412,10 +412,8 @@ def _check_feasibility(crane) -> None:
     with its condition-number limit, smoothness), so no output is written
     for a maneuver the crane cannot follow."""
     from ..analysis.feasibility import check_feasibility
-    from ..problems import CraneProblem
 
-    if isinstance(crane, CraneProblem):  # servo problems: the reference's smoothness is checked by solve
-        check_feasibility(crane)
+    check_feasibility(crane)
 
 
 def _one_line(e: BaseException) -> str:
@@ -639,9 +637,9 @@ def cmd_solve(args) -> int:
     else:
         from ..solving import METHOD_SPECS
 
+        crane = _model_from_args(args)  # first: a model file may register integrators and their methods
         if args.method is not None and args.method not in METHOD_SPECS:
             raise UserError(f"unknown method {args.method!r}; choose one of {', '.join(METHOD_SPECS)} (see 'servodae solve --help')")
-        crane = _model_from_args(args)
         if args.method is None:
             args.method = servodae.default_method(crane)
         _check_budget(crane, args.dt, args.t_end)
@@ -778,9 +776,8 @@ def _warn_deviation(crane, check, args) -> None:
     path = ref.jets(tt, 0)[:, : crane.a]
     extent = float(np.max(np.linalg.norm(path - path[0], axis=1)))
     if extent > 0 and check.max_deviation > DEVIATION_WARN * extent:
-        from ..problems import CraneProblem
-
-        unit_ = " m" if isinstance(crane, CraneProblem) else ""
+        units = {crane.units.get(n, "") for n in crane.output_names}  # the outputs' one unit, if they share one
+        unit_ = f" {units.pop()}" if len(units) == 1 and "" not in units else ""
         warnings.warn(
             f"the forward simulation with these controls leaves the path by {check.max_deviation:.3g}{unit_}, "
             f"{100 * check.max_deviation / extent:.0f}% of the path's extent {extent:.3g}{unit_}: the controls at dt = {args.dt:g} s "

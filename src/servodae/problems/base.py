@@ -211,6 +211,12 @@ class ProblemBase:
     #: numerical code asks of a problem, also of a planned one
     #: (:class:`servodae.plan.PlannedProblem`), without importing the classes.
     kind: str = ""
+    #: The method :func:`servodae.solve` takes when none is named: backward
+    #: Euler on the problem's index-3 form.
+    default_method: str = ""
+    #: The reduction (a key of :data:`servodae.reductions.REDUCTIONS`) that
+    #: states the problem unreduced: its DAE has the problem's true index.
+    unreduced_form: str = ""
     #: Caches that depend on parameters, reference or initial guess; dropped by copies.
     _DERIVED_CACHES: tuple[str, ...] = (
         "_blocks_cache",  # crane_blocks: pivots of Remark 1 at the reference's t0

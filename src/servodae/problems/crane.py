@@ -206,6 +206,11 @@ class CraneProblem(ProblemBase):
     """
 
     kind = "crane"
+    #: Backward Euler on this form's index-3 reduction (:func:`servodae.solving.default_method`).
+    default_method = "be-redundant"
+    #: The reduction that states the problem as it is, before any extension
+    #: (:func:`servodae.differentiation_index` measures its index).
+    unreduced_form = "index5"
 
     def __init__(
         self,

@@ -47,6 +47,11 @@ class ServoProblem(ProblemBase):
     """
 
     kind = "servo"
+    #: Backward Euler on this form's index-3 reduction (:func:`servodae.solving.default_method`).
+    default_method = "be-minimal"
+    #: The reduction that states the problem as it is, before any extension
+    #: (:func:`servodae.differentiation_index` measures its index).
+    unreduced_form = "minimal-index5"
 
     def __init__(
         self,

@@ -38,6 +38,7 @@ from .chain import chain, two_mass_chain
 from .double_pendulum import double_pendulum_crane
 from .planar import planar
 from .rotary import rotary
+from .rope import rope
 from .slider_crank import slider_crank
 
 __all__ = [
@@ -63,6 +64,7 @@ CATALOGUE: dict[str, Callable[..., CraneProblem | ServoProblem]] = {
     "chain": chain,
     "absorber": absorber_crane,
     "double_pendulum": double_pendulum_crane,
+    "rope": rope,  # n segments, index 2n + 3 (models/rope.py)
     "slider_crank": slider_crank,  # a closed kinematic loop (ConstrainedServoProblem)
 }
 

@@ -23,6 +23,7 @@ from ..problems import ConstrainedServoProblem, CraneProblem, ServoProblem
 from ..symbolic import DAE
 from ..symbolic.index import dae_index
 from .constrained import constrained_assumption, constrained_exact_form, constrained_forms, constrained_index3_form, unreduced_form
+from .dummy import dummy_form
 from .crane import crane_blocks, extended_form, flat_form, hessenberg_form, index5_form, redundant_form
 from .extension import extend, null_space_basis, pivot_split, sample_point
 from .minimal import minimal_form, minimal_form_from_extended, minimal_index5_form, minimal_split
@@ -73,7 +74,9 @@ class Reduction:
     requires : str
         ``"crane"`` (redundant coordinates (2)), ``"minimal"`` (a
         :class:`ServoProblem`, or a crane with a coordinate map (15)),
-        ``"constrained"`` (a :class:`ConstrainedServoProblem`), ``"any"``.
+        ``"constrained"`` (a :class:`ConstrainedServoProblem`), ``"any"``,
+        ``"structure"`` (a flat problem whose structural analysis is
+        nonsingular, :func:`.dummy.refusal`).
     description : str
         What the form is, with the seed's equation numbers.
     methods : dict
@@ -112,6 +115,12 @@ class Reduction:
                 f"the {self.description} needs minimal coordinates: give the crane model a coordinate map "
                 "minimal=(mu, phi) with q = phi(mu) (15)"
             )
+        if self.requires == "structure":  # decided by Pryce's structural analysis (reductions/dummy.py)
+            from .dummy import refusal
+
+            reason = refusal(problem)
+            if reason:
+                raise ModelError(f"the {self.description} does not apply: {reason}")
         if self.max_index is not None and isinstance(problem, ServoProblem):
             index = servo_forms(problem)[0].index
             if index > self.max_index:
@@ -220,6 +229,7 @@ REDUCTIONS: dict[str, Reduction] = {
         Reduction("extended", extended_form, "crane", "minimally extended index-3 form (4a)-(4e)"),
         Reduction("hessenberg", hessenberg_form, "crane", "index-3 form (12a)-(12b)"),
         Reduction("minimal-index5", _minimal_index5, "minimal", "unreduced index-5 form (23a)-(23b) in minimal coordinates"),
+        Reduction("dummy", dummy_form, "structure", "index-1 form by structural analysis and dummy derivatives (the exact inverse, any index)"),
     ]
 }
 

@@ -10,9 +10,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ConvergenceError, ModelError
+from .errors import ConvergenceError, ModelError, Status
 from .formulations import formulation
-from .integrators import BlockSolve
+from .integrators import BlockSolve, IntegrationFailure
 from .integrators.base import check_status
 
 if TYPE_CHECKING:
@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 # problem, not to solve one: a planned solve (servodae.plan) runs
 # FlatReference.solve without them.
 
-__all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "minimal_coordinates"]
+__all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "format_mode", "minimal_coordinates"]
 
 #: Points of the continuation from a problem's start to a case's moved start (:meth:`FlatReference._guess`).
 START_PATH = 9
@@ -158,7 +158,20 @@ class FlatReference(_Reference):
             grid = np.union1d(np.concatenate([[lo], fine]), ts)
             idx = np.searchsorted(grid, ts)
         gam = self.form.jets(grid)
-        Y = self._continued(grid, gam, self._guess())
+        try:
+            Y = self._continued(grid, gam, self._guess())
+        except IntegrationFailure as failure:
+            if failure.status is not Status.SINGULAR or failure.time != grid[0]:
+                raise
+            # singular at the first point, the Newton start from the initial
+            # guess: the start configuration, not the step size
+            guess = ", ".join(f"{s.name} = {v + 0.0:g}" for s, v in sorted(crane.initial_guess.items(), key=lambda kv: kv[0].name))
+            raise IntegrationFailure(
+                f"exact inverse of {crane.name!r}: singular Newton matrix at the start t = {failure.time:g} s "
+                f"(largest residual in {failure.equation}), near the initial guess {guess}: the servo constraints are "
+                "singular in that configuration; check the constraints, or pass another initial_guess",
+                failure.status, failure.time, failure.equation,
+            ) from None
         if dense:
             return t, Y, gam
         Yt = np.empty((t.size, Y.shape[1]))
@@ -446,6 +459,13 @@ def minimal_coordinates(crane: CraneProblem, Q: np.ndarray, guess: np.ndarray, o
     return np.array(out)
 
 
+def format_mode(names, v: np.ndarray) -> str:
+    """A mode by its largest components, ``"y: 0.12, y_dot: 1"`` (scaled to the largest)."""
+    v = np.asarray(v)
+    v = v / max(np.max(np.abs(v)), 1e-300)
+    return ", ".join(f"{n}: {abs(c):.2g}" for n, c in zip(names, v) if abs(c) > 1e-3)
+
+
 def _lstsq(D: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Least-squares solutions of ``D[t] x[:, t] = r[:, t]`` for every ``t``
     (``D``: (T, n, f) of full column rank, ``r``: (n, T)); returns (f, T)."""
@@ -473,14 +493,15 @@ class InternalDynamicsReference(_Reference):
     ``t0`` (``q' = q'' = 0``, ``q`` solved with everything else from (13));
     ``initial`` (name -> value for ``q`` and ``q_dot``) sets another start.
 
-    Before integrating, the internal dynamics are checked for stability along
-    the reference: the eigenvalues of their linearization ``d(q, q')'/d(q, q')``
-    at the sample times.  An eigenvalue with positive real part (a
-    non-minimum-phase problem, whose controls would grow without bound) is
-    refused with :class:`~servodae.errors.ModelError` naming the mode.
-    (Stable inversion of non-minimum-phase systems, e.g. Devasia, Chen &
-    Paden 1996 or Seifried 2014, is a boundary-value problem outside the
-    seed's method.)
+    The internal dynamics are checked for stability along the reference: the
+    eigenvalues of their linearization ``d(q, q')'/d(q, q')`` at sample
+    times (:meth:`check_stability`; a center passes).  An unstable one is
+    refused with :class:`~servodae.errors.ModelError` naming the mode and the
+    time -- the first unstable time when the problem changes from minimum to
+    non-minimum phase along the path.  A problem that is non-minimum phase
+    at hyperbolic start and end equilibria gets the bounded, non-causal
+    inverse instead (:class:`servodae.stable.StableInverse`, chosen by
+    :func:`exact_reference`).
     """
 
     rtol = 1e-10
@@ -533,14 +554,16 @@ class InternalDynamicsReference(_Reference):
             "check the trajectory's feasibility"
         )
 
-    def rest_state(self) -> np.ndarray:
-        """Unknowns of (13) at ``t0`` with the internal dynamics at rest (or as ``initial`` sets them)."""
-        t0 = self.crane.reference.t0
+    def rest_state(self, t: float | None = None, guess: np.ndarray | None = None, initial: dict | None = None) -> np.ndarray:
+        """Unknowns of (13) at ``t`` (default ``t0``) with the internal dynamics
+        at rest (or as ``initial``, default the reference's ``initial``, sets
+        them), Newton from ``guess`` (default the initial guess)."""
+        t0 = self.crane.reference.t0 if t is None else float(t)
         gam = self.form.jets([t0])[0]
         nq, f = self.nq, self.form
-        y = self._guess()
+        y = self._guess() if guess is None else np.array(guess, dtype=float)
         names = f.variable_names
-        given = {k: float(v) for k, v in self.initial.items()}
+        given = {k: float(v) for k, v in (self.initial if initial is None else initial).items()}
         unknown = [k for k in given if k not in names[: 2 * nq]]
         if unknown:
             raise ModelError(
@@ -565,7 +588,7 @@ class InternalDynamicsReference(_Reference):
             y[cols] += step
             if np.max(np.abs(step)) < 1e-12 * (1 + np.max(np.abs(y))):
                 return y
-        raise ConvergenceError(f"{self.crane.name!r}: no equilibrium of the internal dynamics at t0 = {t0:g} s")
+        raise ConvergenceError(f"{self.crane.name!r}: no equilibrium of the internal dynamics at t = {t0:g} s")
 
     def linearization(self, t: float, y: np.ndarray, gam: np.ndarray) -> np.ndarray:
         """``A = d(q, q')'/d(q, q')`` of the internal dynamics at one point."""
@@ -580,23 +603,47 @@ class InternalDynamicsReference(_Reference):
         return np.vstack([np.hstack([np.zeros((nq, nq)), np.eye(nq)]), D])
 
     def check_stability(self, times: np.ndarray, Y: np.ndarray, gam: np.ndarray) -> float:
-        """The largest real part of the eigenvalues along the path; refuses a positive one."""
-        worst, where = -np.inf, None
+        """The largest real part of the eigenvalues along the path; refuses a positive one.
+
+        A real part counts as positive above the scaled tolerance of
+        :func:`servodae.stable.hyperbolic_tolerance` (a center, such as an
+        undamped absorber's, passes).  Unstable at ``t0``: the problem is
+        non-minimum phase (``solve(problem, "flat", dt)`` gives its stable
+        inverse, :mod:`servodae.stable`); stable at ``t0`` and unstable later:
+        the problem changes from minimum to non-minimum phase, reported with
+        the first time it is unstable.
+        """
+        from .stable import hyperbolic_tolerance
+
+        worst, where, first = -np.inf, None, None
+        spectra = []
         for k in range(len(times)):
             ev, vec = np.linalg.eig(self.linearization(times[k], Y[k], gam[k]))
+            spectra.append(ev)
             i = int(np.argmax(ev.real))
             if ev[i].real > worst:
                 worst, where = float(ev[i].real), (times[k], ev[i], vec[:, i])
-        scale = max(1.0, 1.0 / max(self.crane.reference.tf - self.crane.reference.t0, 1e-300))
-        if worst > 1e-8 * scale:
-            t, lam, v = where
+        ref = self.crane.reference
+        tol = hyperbolic_tolerance(np.concatenate(spectra), ref.tf - ref.t0) if spectra else 0.0
+        if worst > tol:
             names = self.form.variable_names[: 2 * self.nq]
-            mode = ", ".join(f"{n}: {abs(c):.2g}" for n, c in zip(names, v / max(np.max(np.abs(v)), 1e-300)) if abs(c) > 1e-3)
+            first = next(k for k, ev in enumerate(spectra) if np.max(ev.real) > tol)
+            if first > 0:
+                ev, vec = np.linalg.eig(self.linearization(times[first], Y[first], gam[first]))
+                i = int(np.argmax(ev.real))
+                raise ModelError(
+                    f"the internal dynamics of {self.crane.name!r} change from minimum phase to non-minimum phase "
+                    f"at t = {times[first]:.6g} s (stable up to t = {times[first - 1]:.6g} s): eigenvalue "
+                    f"{ev[i].real:.4g}{ev[i].imag:+.4g}j, mode ({format_mode(names, vec[:, i])}); the exact controls "
+                    "would grow without bound from there, and neither the causal route nor stable inversion "
+                    "(which needs the same phase at both ends) applies: choose a path or output that keeps the phase"
+                )
+            t, lam, v = where
             raise ModelError(
                 f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue "
-                f"{lam.real:.4g}{lam.imag:+.4g}j at t = {t:.6g} s, mode ({mode}); the exact controls would grow "
-                "without bound, so servodae refuses them (stable inversion is a boundary-value problem outside "
-                "the method of minimal extension)"
+                f"{lam.real:.4g}{lam.imag:+.4g}j at t = {t:.6g} s, mode ({format_mode(names, v)}); the exact controls "
+                "would grow without bound when integrated from t0: method 'flat' gives the bounded, non-causal "
+                "inverse (stable inversion, servodae.stable)"
             )
         return worst
 
@@ -705,11 +752,25 @@ class InternalDynamicsReference(_Reference):
 
 def exact_reference(problem, initial: dict | None = None):
     """The reference of ``problem``: :class:`FlatReference` when it is
-    differentially flat, :class:`InternalDynamicsReference` for a crane with
-    internal dynamics (``a < n - a``) or a servo problem whose index-1 form
-    keeps differential coordinates."""
+    differentially flat; when its index-1 form keeps differential coordinates
+    (a crane with internal dynamics, ``a < n - a``, or such a servo problem):
+    :class:`InternalDynamicsReference` (integrated from rest at ``t0``) when
+    the internal dynamics are stable or have a center at the start and end
+    equilibria, :class:`servodae.stable.StableInverse` (the bounded,
+    non-causal inverse) when they are hyperbolic with unstable eigenvalues
+    (non-minimum phase).
+
+    Raises
+    ------
+    ModelError
+        When neither applies (:func:`servodae.stable.classify`).
+    """
     if getattr(problem, "planned", False):  # a problem of a solve plan: flat, its reference kept
         return problem.exact_reference()
     if formulation(problem, "flat").nq:  # not flat: the index-1 form keeps internal dynamics (Remark 6)
-        return InternalDynamicsReference(problem, initial)
+        from .stable import StableInverse, classify
+
+        ref = InternalDynamicsReference(problem, initial)
+        eq = classify(ref)
+        return ref if eq is None else StableInverse(problem, eq, initial)
     return FlatReference(problem)

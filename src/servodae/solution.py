@@ -32,12 +32,23 @@ class Solution:
     formulation : Formulation or None
     method : Integrator or None (``None`` for the flat reference)
     stats : RunStats or None
+    maneuver : (float, float) or None
+        ``(t0, tf)`` of the maneuver when the grid extends before and after
+        it: the non-causal stable inverse of a non-minimum-phase problem
+        (:mod:`servodae.stable`), whose controls start ``maneuver[0] - t[0]``
+        before the maneuver (pre-actuation); ``None`` otherwise.
     """
 
     def __init__(self, t, values, problem, formulation=None, method=None, stats=None, reference=None, exact=None):
         self.t = np.asarray(t, dtype=float)
         self.values = dict(values)
         self.values.pop("t", None)
+        self.maneuver = None
+        if self.values and len(next(iter(self.values.values()))) != self.t.size:
+            # the stable inverse answered a solution's grid with its extension (servodae.stable)
+            from .stable import extended_grid
+
+            self.t, self.maneuver = extended_grid(problem, self.t)
         self.problem = problem
         self.formulation = formulation
         self.method = method

@@ -36,6 +36,7 @@ from ._common import GRAVITY
 from .absorber import absorber_crane
 from .chain import chain, two_mass_chain
 from .double_pendulum import double_pendulum_crane
+from .nmp_chain import nmp_chain
 from .planar import planar
 from .rotary import rotary
 from .rope import rope
@@ -48,6 +49,7 @@ __all__ = [
     "two_mass_chain",
     "absorber_crane",
     "double_pendulum_crane",
+    "nmp_chain",
     "slider_crank",
     "get",
     "CATALOGUE",
@@ -66,6 +68,7 @@ CATALOGUE: dict[str, Callable[..., CraneProblem | ServoProblem]] = {
     "double_pendulum": double_pendulum_crane,
     "rope": rope,  # n segments, index 2n + 3 (models/rope.py)
     "slider_crank": slider_crank,  # a closed kinematic loop (ConstrainedServoProblem)
+    "nmp_chain": nmp_chain,  # non-minimum phase: the stable inverse (servodae.stable)
 }
 
 

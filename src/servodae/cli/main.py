@@ -655,6 +655,13 @@ def cmd_solve(args) -> int:
         f"method {args.method}: {description}",
         f"grid: dt = {args.dt:g} s, {sol.t.size} points, t = {sol.t[0]:g} ... {sol.t[-1]:g} s",
     ]
+    if getattr(sol, "maneuver", None) is not None:  # the stable inverse of a non-minimum-phase problem
+        (m0, m1) = sol.maneuver
+        lines.append(
+            f"non-causal controls (stable inversion, non-minimum phase): they start {m0 - sol.t[0]:.4g} s before the "
+            f"maneuver (pre-actuation from t = {sol.t[0]:g} s; maneuver t = {m0:g} ... {m1:g} s) and go on "
+            f"{sol.t[-1] - m1:.4g} s after it"
+        )
     if sol.stats is not None and sol.stats.steps:
         st = sol.stats
         lines.append(f"Newton: {st.newton_iterations} iterations in {st.steps} steps ({st.newton_iterations / st.steps:.2f} per step)")

@@ -19,14 +19,18 @@ from __future__ import annotations
 import dataclasses
 from functools import cached_property
 
+import numpy as np
 import sympy as sp
 
-from ..errors import DimensionError, ModelError
+from ..errors import DimensionError, InfeasibleTrajectoryError, ModelError
 from ..symbolic import tidy
 from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
 from .lagrange import _input_matrix, lagrange_equations
 
 __all__ = ["ConstrainedServoProblem"]
+
+#: Times from ``t0`` to ``tf`` at which the path is checked to be reachable before solving.
+REACH_POINTS = 101
 
 
 class ConstrainedServoProblem(ProblemBase):
@@ -340,8 +344,53 @@ class ConstrainedServoProblem(ProblemBase):
             order = formulation(self, "flat").gamma_order
             self.reference.require(order, f"the servo constraints of {self.name!r} (relative degree {order}, used by the exact inverse)")
             constrained_assumption(self)
+            self._check_reach()
             seen = self.__dict__["_feasible_reference"] = (self.reference, key)
         return seen
+
+    def _check_reach(self, count: int = REACH_POINTS) -> None:
+        """The outputs can reach the path: ``g(q) = 0, s(q) = gamma(t)`` has
+        a solution at ``count`` times from ``t0`` to ``tf`` (least squares
+        from the initial guess, continued along the times; a residual above
+        round-off means that no configuration closes the loops with the
+        outputs on the path: a slider beyond the crank's reach).
+
+        Raises
+        ------
+        InfeasibleTrajectoryError
+            Naming the output, the first time and the distance left.
+        """
+        from scipy.optimize import least_squares
+
+        ref = self.reference
+        t = np.linspace(ref.t0, ref.tf, count)
+        gam = ref.jets(t, 0)[:, : self.a]
+        args = list(self.q) + list(self.gamma) + self.param_symbols
+        K = sp.Matrix.vstack(self.g, self.s - sp.Matrix(self.gamma))
+        fK = sp.lambdify(args, list(K), modules="numpy")
+        fJ = sp.lambdify(args, K.jacobian(sp.Matrix(self.q)), modules="numpy")
+        par = list(self.param_values())
+        y = np.array([self.initial_guess.get(c, 1.0) for c in self.q], dtype=float)
+        scale = 1.0 + np.max(np.abs(gam))
+        for k in range(t.size):
+            fit = least_squares(
+                lambda v: np.asarray(fK(*v, *gam[k], *par), dtype=float),
+                y,
+                jac=lambda v: np.asarray(fJ(*v, *gam[k], *par), dtype=float),
+                method="lm" if K.rows >= self.n else "trf",  # Levenberg-Marquardt needs as many residuals as unknowns
+                xtol=1e-15,
+                ftol=1e-15,
+                gtol=1e-15,
+            )
+            res = np.asarray(fK(*fit.x, *gam[k], *par), dtype=float)
+            if np.max(np.abs(res)) > 1e-8 * scale:
+                names = ", ".join(f"{n} = {v:.6g}" for n, v in zip(self.output_names, gam[k]))
+                raise InfeasibleTrajectoryError(
+                    f"{self.name!r} cannot follow its path: at t = {t[k]:.6g} s no configuration closes the loops "
+                    f"g(q) = 0 with {names} (the closest configuration from the initial guess misses by "
+                    f"{np.max(np.abs(res)):.3g}); keep the prescribed outputs inside the mechanism's workspace"
+                )
+            y = fit.x
 
     @_feasible_reference.setter
     def _feasible_reference(self, value) -> None:

@@ -288,10 +288,8 @@ def _manifold_points(problem, count: int = MANIFOLD_POINTS) -> list[dict]:
             if np.max(np.abs(r)) <= 1e-13 * (1.0 + np.max(np.abs(x))):
                 break
             G = np.asarray(Gfun(*x, *par), dtype=float)
-            try:
-                x = x - G.T @ np.linalg.solve(G @ G.T, r)
-            except np.linalg.LinAlgError:
-                break
+            # least change, also where G is rank deficient (dependent loop closures: refused below by name)
+            x = x - np.linalg.lstsq(G, r, rcond=None)[0]
         else:
             continue
         if not np.all(np.isfinite(x)) or np.max(np.abs(np.asarray(gfun(*x, *par), dtype=float))) > 1e-10 * (1.0 + np.max(np.abs(x))):

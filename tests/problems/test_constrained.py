@@ -1,0 +1,186 @@
+"""Servo problems with holonomic constraints in redundant coordinates (issue 24):
+the slider-crank's exact inverse against the inverse by reduction to the crank
+angle (derived here), the energy balance, the orders of backward Euler, BDF2
+and Radau IIA, the forward check, the crane form as a special case, and the
+refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import servodae
+from servodae import AssumptionError, InfeasibleTrajectoryError, ParameterError, derivative as d, symbol
+from servodae.models import slider_crank
+from servodae.problems import ConstrainedServoProblem
+from servodae.reductions import REDUCTIONS, constrained_assumption, constrained_forms
+
+
+@pytest.fixture(scope="module")
+def crank():
+    return slider_crank()
+
+
+@pytest.fixture(scope="module")
+def exact(crank):
+    return servodae.solve(crank, "flat", dt=0.01)
+
+
+def _values(problem):
+    return {s: v for s, v in problem.params.items()}
+
+
+def test_forms_index_and_assumption(crank):
+    forms = constrained_forms(crank)
+    assert [f.index for f in forms] == [3, 1]  # fully actuated loop: A nonsingular, index 3
+    assert forms[-1].purely_algebraic and len(forms[-1].z) == 3 * 3 + 1 + 2  # q, q_hat, q_tilde, tau, lambda
+    rep = constrained_assumption(crank)
+    assert (rep.rank_G, rep.rank_GS, rep.rank_A, rep.size, rep.index3) == (2, 3, 3, 3, True)
+    assert servodae.default_method(crank) == "be-constrained"
+    assert [s.name for s in crank.multipliers] == ["lambda1", "lambda2"]
+
+
+def test_exact_torque_equals_the_inverse_by_reduction_to_the_crank_angle(crank, exact):
+    """One degree of freedom: with x(theta) = r cos(theta) + L cos(phi(theta)),
+    sin(phi) = r sin(theta) / L, the reduced Lagrangian T = m(theta) theta'^2 / 2
+    gives tau = m theta'' + m'(theta) theta'^2 / 2 + V'(theta); theta(t) from the
+    law of cosines of the prescribed x(t)."""
+    th, thd, X = sp.symbols("theta theta_dot X", real=True)
+    r, L, m1, m2, m3, J1, g = (symbol(n) for n in "r L m1 m2 m3 J1 g".split())
+    phi = sp.asin(r * sp.sin(th) / L)
+    x = r * sp.cos(th) + L * sp.cos(phi)
+    xc, yc = r * sp.cos(th) + L / 2 * sp.cos(phi), r * sp.sin(th) - L / 2 * sp.sin(phi)
+    v = lambda e: sp.diff(e, th) * thd  # noqa: E731
+    T = (J1 * thd**2 + m2 * (v(xc) ** 2 + v(yc) ** 2) + m2 * L**2 / 12 * v(phi) ** 2 + m3 * v(x) ** 2) / 2
+    V = g * (m1 * r / 2 * sp.sin(th) + m2 * yc)
+    mass = sp.diff(T, thd, 2)
+    theta_of_x = sp.acos((X**2 + r**2 - L**2) / (2 * r * X))
+    par = _values(crank)
+    f_m = sp.lambdify(th, mass.xreplace(par))
+    f_dm = sp.lambdify(th, sp.diff(mass, th).xreplace(par))
+    f_dV = sp.lambdify(th, sp.diff(V, th).xreplace(par))
+    f_th = [sp.lambdify(X, sp.diff(theta_of_x, X, k).xreplace(par)) for k in range(3)]
+    t = exact.t
+    jets = crank.reference.jets(t, 2)  # x, x', x''
+    xd, xd1, xd2 = jets[:, 0], jets[:, 1], jets[:, 2]
+    theta = f_th[0](xd)
+    theta1 = f_th[1](xd) * xd1
+    theta2 = f_th[2](xd) * xd1**2 + f_th[1](xd) * xd2
+    tau = f_m(theta) * theta2 + f_dm(theta) * theta1**2 / 2 + f_dV(theta)
+    assert np.max(np.abs(exact["theta"] - theta)) < 1e-12
+    scale = np.max(np.abs(tau))
+    assert 0.3 < scale < 1.0  # N m: gravity on crank and rod dominates
+    assert np.max(np.abs(exact["tau"] - tau)) < 1e-10 * scale
+    # the slider's equation alone: the horizontal joint force accelerates the slider
+    assert np.max(np.abs(exact["lambda1"] - par[m3] * xd2)) < 1e-10 * max(np.max(np.abs(par[m3] * xd2)), 1.0)
+    # at rest the rod's weight is shared by the pin and the slider: lambda2 = -m2 g / 2
+    assert exact["lambda2"][0] == pytest.approx(-par[m2] * par[g] / 2, rel=1e-12)
+
+
+def test_power_of_the_torque_is_the_rate_of_the_energy(crank, exact):
+    """The loop closures do no work: tau theta' = d/dt (T + V) along the exact inverse."""
+    q = list(crank.q)
+    qd = [d(s) for s in q]
+    th, ph, x = q
+    r, L, m1, m2, m3, J1, g = (symbol(n) for n in "r L m1 m2 m3 J1 g".split())
+    yc = r * sp.sin(th) - L / 2 * sp.sin(ph)
+    E = (sp.Matrix(qd).T * crank.mass_matrix * sp.Matrix(qd))[0] / 2 + g * (m1 * r / 2 * sp.sin(th) + m2 * yc)
+    qdd = [d(s, 2) for s in q]
+    dE = sum(sp.diff(E, a) * b for a, b in zip(q + qd, qd + qdd)).xreplace(_values(crank))
+    f = sp.lambdify(q + qd + qdd, dE)
+    vals = [exact[s.name] for s in q] + [exact[s.name + "_hat"] for s in q] + [exact[s.name + "_tilde"] for s in q]
+    power = exact["tau"] * exact["theta_hat"]
+    rate = f(*vals)
+    assert np.max(np.abs(power)) > 0.1  # W: a nontrivial check
+    assert np.max(np.abs(power - rate)) < 1e-10 * np.max(np.abs(power))
+
+
+def _order(problem, method, dts, name):
+    errs = np.array([servodae.solve(problem, method, dt=dt).errors()[name] for dt in dts])
+    return np.polyfit(np.log(dts), np.log(errs), 1)[0], errs
+
+
+@pytest.mark.parametrize(
+    "method, dts, expected",
+    [
+        ("be-constrained", [0.02, 0.01, 0.005, 0.0025], {"tau": 1.0, "lambda1": 1.0, "theta_dot": 1.0}),
+        ("bdf2-constrained", [0.02, 0.01, 0.005], {"tau": 2.0, "theta_dot": 2.0}),
+        # Radau IIA on an index-3 DAE: 3 in the velocities, 2 in the algebraic variables (the controls)
+        ("radau-constrained", [0.05, 0.025, 0.0125], {"tau": 2.0, "theta_dot": 3.0}),
+    ],
+)
+def test_orders(crank, method, dts, expected):
+    for name, order in expected.items():
+        fitted, errs = _order(crank, method, dts, name)
+        assert abs(fitted - order) < 0.15, (name, fitted, errs)
+    assert servodae.solve(crank, method, dt=dts[-1]).errors()["x"] < 1e-13  # positions fixed by the constraints
+
+
+def test_forward_check(crank, exact):
+    check = servodae.verify(exact)
+    assert check.max_deviation < 1e-6  # m: the exact controls keep the slider on its path
+    assert check.constraint_drift < 1e-8
+    coarse, fine = (servodae.verify(servodae.solve(crank, "be-constrained", dt=dt)).max_deviation for dt in (0.02, 0.01))
+    assert 1e-4 < fine < coarse and 1.7 < coarse / fine < 2.3  # first order, as the controls
+
+
+def test_multipliers_are_reported_with_units(crank, exact):
+    from servodae.report.presentation import unit
+
+    assert {"tau", "lambda1", "lambda2"} <= set(exact.columns())
+    assert [unit(crank, n) for n in ("tau", "lambda1", "lambda2", "theta", "x")] == ["N m", "N", "N", "rad", "m"]
+
+
+def test_the_crane_form_is_a_special_case():
+    """The planar crane as M q'' = f + B^T u - G^T lambda, s(q) = x: index 5,
+    three rounds, and the same exact controls as the crane's flat form (13)."""
+    crane = servodae.models.planar()
+    prob = ConstrainedServoProblem.from_crane(crane)
+    assert [f.index for f in constrained_forms(prob)] == [5, 3, 1]
+    assert not constrained_assumption(prob).index3  # A singular: the relative degree of the load is 4
+    a, b = (servodae.solve(p, "flat", dt=0.05) for p in (crane, prob))
+    for name in ("F_t", "M_w", "lambda", "s", "l"):
+        assert np.max(np.abs(a[name] - b[name])) < 1e-12 * np.max(np.abs(a[name])) + 1e-13, name
+    be = servodae.solve(prob, "be-constrained", dt=0.05)
+    assert 0 < be.errors()["F_t"] < 0.2 * np.max(np.abs(a["F_t"]))
+
+
+def test_from_energies_derives_the_blocks():
+    x, y = symbol("x"), symbol("y")
+    p = ConstrainedServoProblem.from_energies(
+        [x, y], (d(x) ** 2 + d(y) ** 2) / 2, 9.81 * y, constraints=[(x**2 + y**2 - 1) / 2], outputs=[y + x / 2],
+        controls=["F"], generalized_forces=["F", 0],
+    )
+    assert p.G == sp.Matrix([[x, y]]) and p.S == sp.Matrix([[sp.Rational(1, 2), 1]])
+    assert p.forcing == sp.Matrix([symbol("F"), -9.81])
+    assert p.output_names == ("s1",) and [s.name for s in p.gamma] == ["s1_d"]
+
+
+def test_dependent_constraints_and_outputs_are_refused(crank):
+    th, ph, x = crank.q
+    r, L = symbol("r"), symbol("L")
+    loop = [r * sp.cos(th) + L * sp.cos(ph) - x, r * sp.sin(th) - L * sp.sin(ph)]
+    kw = dict(params=crank.params, reference=crank.reference, initial_guess=crank.initial_guess)
+    twice = ConstrainedServoProblem(crank.q, crank.M, crank.f, crank.B, sp.Matrix([loop[0], 2 * loop[0]]), crank.s, crank.u, **kw)
+    with pytest.raises(AssumptionError, match=r"G = dg/dq has rank 1 < 2.*remove the redundant"):
+        constrained_assumption(twice)
+    fixed = ConstrainedServoProblem(crank.q, crank.M, crank.f, crank.B, sp.Matrix(loop), sp.Matrix([loop[1] + 1]), crank.u, **kw)
+    with pytest.raises(AssumptionError, match=r"\[G; S\].*rank 2 < 3.*independent outputs"):
+        servodae.solve(fixed, "flat", dt=0.1)
+
+
+def test_a_path_beyond_the_reach_is_refused(crank):
+    with pytest.raises(ParameterError, match=r"x = 0.45 m at t = 1 s .* beyond the reach .* between L - r = 0.2 m and L \+ r = 0.4 m"):
+        slider_crank(end=(0.45,))
+    far = crank.with_reference(servodae.rest_to_rest([0.35], [0.45], 0.0, 1.0))
+    with pytest.raises(InfeasibleTrajectoryError, match=r"at t = 0.51 s no configuration closes the loops g\(q\) = 0 with x = 0.40"):
+        servodae.solve(far, "be-constrained", dt=0.01)
+
+
+def test_crane_methods_are_refused_by_name(crank):
+    with pytest.raises(servodae.ModelError, match="needs a crane in redundant coordinates"):
+        servodae.solve(crank, "be-redundant", dt=0.1)
+    with pytest.raises(servodae.ModelError, match="needs a servo problem with holonomic constraints"):
+        servodae.formulation(servodae.models.planar(), "constrained")
+    assert REDUCTIONS["constrained"].methods["be"] == "be-constrained"

@@ -182,7 +182,8 @@ def test_readme_design_study_example(monkeypatch, tmp_path, capsys):
     monkeypatch.chdir(tmp_path)
     exec(compile(block, "README.md", "exec"), {})
     ok, peak = capsys.readouterr().out.split()
-    assert int(ok) == 64 and -60.0 < float(peak) < -45.0  # M_w < 0 holds the load: its largest value is that of the lightest load
+    # |M_w| is largest for the heaviest load (200 kg): r m g = 196 N m at rest, a little more when it accelerates
+    assert int(ok) == 64 and 196.0 < float(peak) < 210.0
 
 
 def test_a_case_is_the_solve_of_that_case_on_a_coarse_grid(planar):

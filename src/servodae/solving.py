@@ -139,6 +139,10 @@ def _check_reference_once(problem) -> None:
     seen = getattr(problem, "_feasible_reference", None)
     if seen is None or seen[0] is not problem.reference or seen[1] != key:
         check_feasibility(problem, reference_only=True)
+        if getattr(problem.reference, "error_bound", None) is not None:  # a sampled path: its bound in the controls
+            from .analysis.bounds import check_control_bounds
+
+            check_control_bounds(problem)
         problem._feasible_reference = (problem.reference, key)
 
 

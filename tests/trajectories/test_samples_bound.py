@@ -58,3 +58,27 @@ def test_bound_holds_on_smooth_paths_and_noise_is_refused():
         from_samples(t, noisy)
     path = from_samples(t, noisy, rtol=1.0)  # a looser tolerance accepts it, with its bound
     assert np.all(np.abs(path.evaluate(tt, 4)[:, 0] - exact[:, 0]).max(axis=1) <= path.error_bound[:, 0])
+
+
+def test_the_bound_is_carried_to_the_controls_and_refuses_by_them():
+    """A derivative known to 1 % of its peak may give controls off by far
+    more: the bound is carried through the exact inverse and checked in the
+    controls' units (the rotary crane's path from 40001 exact samples gave
+    M_b off by 11 % of its peak at t = 20 s, accepted without a word)."""
+    from servodae.analysis.bounds import control_bounds
+
+    rotary = servodae.models.rotary()
+    grid = np.linspace(0.0, 20.0, 2001)
+    exact_u = FlatReference(rotary)(grid)
+    t = np.linspace(0.0, 20.0, 4001)
+    sampled = rotary.with_reference(from_samples(t, rotary.reference(t).T))
+    bounds = control_bounds(sampled)
+    got = FlatReference(sampled)(grid)
+    for name, (bound, _, peak) in bounds.items():
+        assert np.abs(got[name] - exact_u[name]).max() <= bound  # the stated bound holds
+        assert bound <= 1e-2 * peak  # and is within rtol: accepted
+    servodae.solve(sampled, "flat", dt=0.1)
+    t = np.linspace(0.0, 20.0, 8001)
+    denser = rotary.with_reference(from_samples(t, rotary.reference(t).T))
+    with pytest.raises(TrajectorySmoothnessError, match=r"determine M_b only to within .* N m .*rtol = 0.01 of its peak"):
+        servodae.solve(denser, "flat", dt=0.1)

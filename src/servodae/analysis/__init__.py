@@ -13,6 +13,9 @@ from .assumption1 import Assumption1Report, check_assumption1, det_factors
 # before solving
 from .feasibility import check_feasibility
 
+# a sampled reference's error bound in the controls
+from .bounds import check_control_bounds, control_bounds
+
 # the text report of ``servodae analyze``
 from .summary import analyze
 
@@ -24,5 +27,7 @@ __all__ = [
     "check_assumption1",
     "det_factors",
     "check_feasibility",
+    "check_control_bounds",
+    "control_bounds",
     "analyze",
 ]

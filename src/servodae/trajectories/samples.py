@@ -97,7 +97,7 @@ def from_samples(
     -------
     PiecewisePolynomial
         Degree ``m + 3``, ``smoothness = m + 2``, with the attributes
-        ``error_bound`` (ndarray, shape (m + 1, dim): bound on the error of
+        ``rtol``, ``error_bound`` (ndarray, shape (m + 1, dim): bound on the error of
         derivative j of component i) and ``fit_pieces`` (``M``).  Generally
         not at rest at the ends, so evaluating outside ``[t0, tf]`` raises.
 
@@ -207,4 +207,5 @@ def from_samples(
     orders = np.arange(m + 1)[:, None]
     path.error_bound = error + EVAL_ROUNDOFF * eps * magnitude[None, :] * (k * pieces / span) ** orders
     path.fit_pieces = pieces
+    path.rtol = float(rtol)  # what the controls' bound is checked against (servodae.analysis.bounds)
     return path

@@ -68,10 +68,24 @@ class _Reference:
         out["t"] = t
         return out
 
+    def _with_accelerations(self, t, Y, gam) -> dict:
+        """All quantities by name at ``t``, with the second derivatives
+        ``<q>_tilde`` of coordinates the index-1 form keeps differential
+        (internal dynamics: their accelerations are not unknowns of (13),
+        the coordinate map (18)-(20) needs them)."""
+        vals = self.form.named(Y, gam)
+        nq = self.form.nq
+        if nq:
+            for k in range(Y.shape[0]):
+                _, qdd = self._algebraic(float(t[k]), Y[k, :nq], Y[k, nq : 2 * nq], Y[k, 2 * nq :], np.zeros(nq), gam[k])
+                for i, name in enumerate(self.form.variable_names[:nq]):
+                    vals.setdefault(name + "_tilde", np.empty(Y.shape[0]))[k] = qdd[i]
+        return vals
+
     def start(self, form, t0: float) -> np.ndarray:
         """The consistent step unknowns of formulation ``form`` at ``t0``."""
         t, Y, gam = self.solve([t0])
-        vals = self.form.named(Y, gam)
+        vals = self._with_accelerations(t, Y, gam)
         jets0 = gam[0, : 3 * self.crane.a]
         cols = _selection(self.crane, self.form, form)
         if cols is None:  # the coordinate map's Gauss-Newton: state_from itself
@@ -85,7 +99,7 @@ class _Reference:
         minimal coordinates with their derivatives."""
         t0 = self.crane.reference.t0 if t0 is None else t0
         t, Y, gam = self.solve([t0])
-        return state_from(self.crane, self.form.named(Y, gam), gam[0, : 3 * self.crane.a])
+        return state_from(self.crane, self._with_accelerations(t, Y, gam), gam[0, : 3 * self.crane.a])
 
 
 class FlatReference(_Reference):
@@ -615,9 +629,11 @@ class InternalDynamicsReference(_Reference):
         """
         from .stable import hyperbolic_tolerance
 
-        worst, where, first = -np.inf, None, None
+        step = max(1, len(times) // self.STABILITY_SAMPLES)  # sampled, then refined where it turns
+        samples = list(range(0, len(times), step))
+        worst, where = -np.inf, None
         spectra = []
-        for k in range(len(times)):
+        for k in samples:
             ev, vec = np.linalg.eig(self.linearization(times[k], Y[k], gam[k]))
             spectra.append(ev)
             i = int(np.argmax(ev.real))
@@ -627,13 +643,18 @@ class InternalDynamicsReference(_Reference):
         tol = hyperbolic_tolerance(np.concatenate(spectra), ref.tf - ref.t0) if spectra else 0.0
         if worst > tol:
             names = self.form.variable_names[: 2 * self.nq]
-            first = next(k for k, ev in enumerate(spectra) if np.max(ev.real) > tol)
-            if first > 0:
+            j = next(j for j, ev in enumerate(spectra) if np.max(ev.real) > tol)
+            if j > 0:
+                first = samples[j]
+                for k in range(samples[j - 1] + 1, samples[j]):  # the first unstable time between the samples
+                    if np.max(np.linalg.eigvals(self.linearization(times[k], Y[k], gam[k])).real) > tol:
+                        first = k
+                        break
                 ev, vec = np.linalg.eig(self.linearization(times[first], Y[first], gam[first]))
                 i = int(np.argmax(ev.real))
                 raise ModelError(
                     f"the internal dynamics of {self.crane.name!r} change from minimum phase to non-minimum phase "
-                    f"at t = {times[first]:.6g} s (stable up to t = {times[first - 1]:.6g} s): eigenvalue "
+                    f"at t = {times[first]:.6g} s (stable at t = {times[first - 1]:.6g} s): eigenvalue "
                     f"{ev[i].real:.4g}{ev[i].imag:+.4g}j, mode ({format_mode(names, vec[:, i])}); the exact controls "
                     "would grow without bound from there, and neither the causal route nor stable inversion "
                     "(which needs the same phase at both ends) applies: choose a path or output that keeps the phase"
@@ -667,13 +688,15 @@ class InternalDynamicsReference(_Reference):
         y0 = self.rest_state()
         Y = self._scipy(t, y0) if self.method == "scipy" else self._radau(t, y0)
         gam = self.form.jets(t)
-        step = max(1, t.size // 50)
-        self.check_stability(t[::step], Y[::step], gam[::step])
+        self.check_stability(t, Y, gam)
         if t.size <= self.MEMO_POINTS:
             while len(memo) >= self.MEMO_ENTRIES:
                 memo.pop(next(iter(memo)))
             memo[key] = Y.copy()
         return t, Y, gam
+
+    #: Times at which :meth:`check_stability` first samples the eigenvalues.
+    STABILITY_SAMPLES = 50
 
     #: Integrations kept per problem, and the longest grid kept.
     MEMO_ENTRIES = 16

@@ -206,6 +206,8 @@ def classify(ref: InternalDynamicsReference) -> Equilibria | None:
                 "add damping to the mode or choose another output"
             )
     nu0, nu1 = eq.unstable(0).size, eq.unstable(1).size
+    if nu0 == 0:
+        return None  # minimum phase at t0: the causal route, whose check names the time it turns unstable
     if nu0 != nu1:
         when, lam = (eq.times[1], eq.unstable(1)[0]) if nu1 > nu0 else (eq.times[0], eq.unstable(0)[0])
         raise ModelError(

@@ -1,0 +1,251 @@
+"""Stable inversion of non-minimum-phase problems (issue 23; servodae.stable).
+
+The linear two-mass chain with the output ``y = x2 + alpha (x2 - x1)``
+(``models.nmp_chain``) has the internal dynamics
+
+    m2 alpha e'' - d e' - k e = m2 y''        (e = x2 - x1)
+
+whose bounded solution is, independently of servodae, the two-sided Green's
+function integral of ``y''`` (computed here by ``scipy.integrate.quad``).
+The nonlinear chain (cubic spring) is checked by a forward simulation of
+equations of motion written out here, with a stabilizing LQR feedback about
+the computed path (open loop, any error grows like exp(lambda t)).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.integrate import quad, solve_ivp
+from scipy.interpolate import CubicSpline
+from scipy.linalg import solve_continuous_are
+
+import servodae
+from servodae import ServoProblem, derivative as d, symbol
+from servodae.models import absorber_crane, nmp_chain
+from servodae.problems import lagrange_equations
+from servodae.reference import InternalDynamicsReference, exact_reference
+from servodae.stable import HORIZON_TOL, StableInverse
+
+DEFAULTS = dict(m1=1.0, m2=1.5, k=4.0, d=0.4, alpha=0.5)
+
+
+def _roots(m2, k, d, alpha):
+    """Eigenvalues of the internal dynamics at rest: lambda^2 - d/(m2 alpha) lambda - k/(m2 alpha) = 0."""
+    lu, ls = sorted(np.roots([1.0, -d / (m2 * alpha), -k / (m2 * alpha)]).real, reverse=True)
+    return lu, ls
+
+
+def _green(path, t, m1, m2, k, d, alpha):
+    """x1 and F of the bounded solution by the two-sided Green's function
+    G(tau) = -exp(lambda_s tau) / (lambda_u - lambda_s) for tau > 0, -exp(lambda_u tau) / (...) for tau < 0."""
+    lu, ls = _roots(m2, k, d, alpha)
+    t0, tf = path.t0, path.tf
+
+    def ydd(s):
+        return float(path.evaluate(s, order=2)[2, 0, 0])
+
+    def part(lam, a, b, tt):
+        if b <= a:
+            return 0.0, 0.0
+        f = quad(lambda s: math.exp(lam * (tt - s)) * ydd(s) / alpha, a, b, epsabs=1e-15, epsrel=1e-13, limit=200)[0]
+        return f, lam * f
+
+    out = []
+    for tt in t:
+        a, ad = part(ls, t0, min(tt, tf), tt)  # the causal part, through the stable root
+        b, bd = part(lu, max(tt, t0), tf, tt)  # the anticipating part, through the unstable root
+        e, ed = -(a + b) / (lu - ls), -(ad + bd) / (lu - ls)
+        y, y2 = float(path.evaluate(tt, order=0)[0, 0, 0]), ydd(tt)
+        edd = (d * ed + k * e + m2 * y2) / (m2 * alpha)
+        out.append((y - (1 + alpha) * e, m1 * (y2 - (1 + alpha) * edd) - k * e - d * ed))
+    return np.array(out).T
+
+
+@pytest.fixture(scope="module")
+def chain_solution():
+    return servodae.solve(nmp_chain(), "flat", dt=0.01)
+
+
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")  # quad at 1e-13: its round-off note
+@pytest.mark.parametrize(
+    "params",
+    [DEFAULTS, dict(m1=1.0, m2=1.0, k=2.0, d=0.0, alpha=1.0), dict(m1=2.0, m2=0.5, k=6.0, d=1.5, alpha=0.25)],
+    ids=["default", "undamped", "stiff-damped"],
+)
+def test_the_linear_bounded_inverse_equals_the_green_function(params):
+    prob = nmp_chain(**params)
+    sol = servodae.solve(prob, "flat", dt=0.01)
+    k = np.arange(0, sol.t.size, 97)
+    x1, F = _green(prob.reference, sol.t[k], **params)
+    assert sol.t[0] < 0.0 and sol.t[-1] > 5.0  # samples before, in and after the maneuver
+    assert np.max(np.abs(sol["x1"][k] - x1)) <= 1e-8 * np.max(np.abs(x1))
+    assert np.max(np.abs(sol["F"][k] - F)) <= 1e-8 * np.max(np.abs(F))
+
+
+def test_the_horizon_comes_from_the_eigenvalues_and_the_stated_tolerance(chain_solution):
+    sol = chain_solution
+    lu, ls = _roots(DEFAULTS["m2"], DEFAULTS["k"], DEFAULTS["d"], DEFAULTS["alpha"])
+    assert sol.maneuver == (0.0, 5.0)
+    pre, post = math.log(1 / HORIZON_TOL) / lu, math.log(1 / HORIZON_TOL) / -ls  # 7.108 s, 8.951 s
+    assert sol.t[0] == pytest.approx(-math.ceil(pre / 0.01) * 0.01, abs=1e-12)
+    assert sol.t[-1] == pytest.approx(5.0 + math.ceil(post / 0.01) * 0.01, abs=1e-12)
+    # the internal state e = x2 - x1 at the ends of the grid: within tol of rest, relative to t0 and tf
+    e = sol["x2"] - sol["x1"]
+    i0, i1 = np.searchsorted(sol.t, [0.0, 5.0])
+    assert HORIZON_TOL * math.exp(-lu * 0.01) <= abs(e[0] / e[i0]) <= HORIZON_TOL
+    assert HORIZON_TOL * math.exp(ls * 0.01) <= abs(e[-1] / e[i1]) <= HORIZON_TOL
+
+
+def test_pre_actuation_decays_like_the_unstable_eigenvalue(chain_solution):
+    sol = chain_solution
+    lu, ls = _roots(DEFAULTS["m2"], DEFAULTS["k"], DEFAULTS["d"], DEFAULTS["alpha"])
+    before, after = sol.t < -1.0, sol.t > 6.0
+    slope_pre = np.polyfit(sol.t[before], np.log(np.abs(sol["F"][before])), 1)[0]
+    slope_post = np.polyfit(sol.t[after], np.log(np.abs(sol["F"][after])), 1)[0]
+    assert slope_pre == pytest.approx(lu, rel=1e-6)  # 2.5914 1/s
+    assert slope_post == pytest.approx(ls, rel=1e-6)  # -2.0581 1/s
+    assert abs(sol["F"][0]) > 0.0 and sol["F"][0] * sol["F"][np.searchsorted(sol.t, 0.0)] > 0  # acts before t0
+
+
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
+def test_a_given_horizon_is_used_and_for_a_linear_problem_is_exact():
+    prob = nmp_chain()
+    prob.pre_actuation, prob.post_actuation = 1.0, 0.5
+    sol = servodae.solve(prob, "flat", dt=0.01)
+    assert sol.t[0] == pytest.approx(-1.0) and sol.t[-1] == pytest.approx(5.5)
+    # the boundary conditions on the eigenspaces are exact for a linear problem: no cut-off error
+    k = np.arange(0, sol.t.size, 43)
+    x1, F = _green(prob.reference, sol.t[k], **DEFAULTS)
+    assert np.max(np.abs(sol["F"][k] - F)) <= 1e-8 * np.max(np.abs(F))
+
+
+def _nonlinear_chain_rhs(m1, m2, k, k3, d):
+    def rhs(x, F):
+        e, ed = x[1] - x[0], x[3] - x[2]
+        spring = k * e + k3 * e**3 + d * ed
+        return np.array([x[2], x[3], (F + spring) / m1, -spring / m2])
+
+    return rhs
+
+
+def test_forward_simulation_with_feedback_follows_the_output_of_a_nonlinear_chain():
+    p = dict(m1=1.0, m2=1.5, k=4.0, k3=3.0, d=0.4, alpha=0.5)
+    prob = nmp_chain(**p)
+    sol = servodae.solve(prob, "flat", dt=0.01)
+    assert isinstance(exact_reference(prob), StableInverse)
+    t = sol.t
+    X = np.array([sol["x1"], sol["x2"], sol["x1_dot"], sol["x2_dot"]])
+    ref_x, ff = CubicSpline(t, X, axis=1), CubicSpline(t, sol["F"])
+    # LQR gains on the linearization at rest (documented: Q = I, R = 1)
+    m1, m2, k, dd = p["m1"], p["m2"], p["k"], p["d"]
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-k / m1, k / m1, -dd / m1, dd / m1], [k / m2, -k / m2, dd / m2, -dd / m2]])
+    B = np.array([[0.0], [0.0], [1 / m1], [0.0]])
+    K = (B.T @ solve_continuous_are(A, B, np.eye(4), np.eye(1)))[0]
+    rhs = _nonlinear_chain_rhs(m1, m2, k, p["k3"], dd)
+
+    def f(tt, x):
+        return rhs(x, float(ff(tt)) + float(K @ (ref_x(tt) - x)))
+
+    # from rest at the start of the pre-actuation
+    sim = solve_ivp(f, (t[0], t[-1]), np.zeros(4), t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
+    share = np.abs(K @ (X - sim.y))
+    y = sim.y[1] + p["alpha"] * (sim.y[1] - sim.y[0])
+    on = (t >= 0.0) & (t <= 5.0)
+    gamma = np.array([float(prob.reference.evaluate(s, order=0)[0, 0, 0]) for s in t[on]])
+    assert np.max(np.abs(y[on] - gamma)) < 1e-6  # m, on an output that moves 1 m
+    assert np.max(share) < 1e-6 * np.max(np.abs(sol["F"]))  # the feedback adds almost nothing (2.6e-8 of it)
+    # bounded internal state, at rest at both ends of the extended grid
+    e = sol["x2"] - sol["x1"]
+    assert abs(e[0]) < 1e-8 * np.max(np.abs(e)) and abs(e[-1]) < 1e-8 * np.max(np.abs(e))
+    assert abs(sol["x1"][-1] - 1.0) < 1e-8 and abs(sol["x1_dot"][0]) < 1e-8
+
+
+def test_negative_damping_absorber_gets_the_stable_inverse():
+    """Eigenvalues 2 +- 6j: both unstable, so nothing to settle after tf (T_post = 0)
+    and T_pre = ln(1e8) / 2 s; the rope and the cable force stay exact."""
+    crane = absorber_crane(c_a=-20.0)
+    sol = servodae.solve(crane, "flat", dt=0.01)
+    assert sol.maneuver == (0.0, 4.0) and sol.t[-1] == 4.0
+    assert sol.t[0] == pytest.approx(-math.ceil(math.log(1e8) / 2.0 / 0.01) * 0.01)
+    assert abs(sol["y"][-1]) < 1e-12 and abs(sol["y"][0]) < 1e-8 * np.max(np.abs(sol["y"]))
+    pre = sol.t < 0.0  # the load is held while the absorber is wound up
+    assert np.max(np.abs(sol["x"][pre])) < 1e-12 and np.max(np.abs(sol["y"][pre])) > 1e-4
+
+
+def test_time_stepping_on_a_non_minimum_phase_problem_names_the_cause_and_the_fix():
+    with pytest.raises(servodae.ModelError, match=r"unstable \(non-minimum phase\): eigenvalue 2\.591\+0j at t = 0 s.*method 'flat'"):
+        servodae.solve(nmp_chain(), "be-minimal", dt=0.01)
+
+
+def test_a_center_keeps_the_causal_route():
+    prob = nmp_chain(alpha=-0.5, d=0.0)  # eigenvalues +-2.31j: an undamped internal oscillation
+    ref = exact_reference(prob)
+    assert type(ref) is InternalDynamicsReference
+    sol = servodae.solve(prob, "flat", dt=0.01)
+    assert sol.maneuver is None and sol.t[0] == 0.0
+
+
+def _center_and_saddle():
+    """The chain with an undamped oscillator x3 that the output does not see:
+    internal eigenvalues +-3j (center) and +-2.309 (saddle)."""
+    x1, x2, x3 = symbol("x1"), symbol("x2"), symbol("x3")
+    e = x2 - x1
+    return ServoProblem.from_energies(
+        [x1, x2, x3],
+        (d(x1) ** 2 + 1.5 * d(x2) ** 2 + d(x3) ** 2) / 2,
+        4.0 * e**2 / 2 + 9.0 * x3**2 / 2,
+        outputs=[x2 + 0.5 * e],
+        controls=[symbol("F")],
+        generalized_forces=[symbol("F"), 0, 0],
+        reference=servodae.rest_to_rest([0.0], [1.0], 0.0, 5.0, profile="smoothstep", rest_order=4),
+        initial_guess={"x1": 0.0, "x2": 0.0, "x3": 0.0},
+        name="center_saddle",
+    )
+
+
+def test_a_center_next_to_an_unstable_eigenvalue_is_refused_naming_both():
+    with pytest.raises(servodae.ModelError, match=r"eigenvalue 0\+3j on the imaginary axis .* at t = 0 s and an unstable one \(2\.309\+0j\).*add damping"):
+        servodae.solve(_center_and_saddle(), "flat", dt=0.01)
+
+
+def _softening(kx):
+    """Minimum phase at rest (alpha = -0.5, damped), with a spring (4 - kx x1) e^2 / 2 that
+    softens as the chain moves: linearized zero dynamics x1'' = -(kx e + 2 (4 - kx x1)) x1 / m2 + ...,
+    with e = 2 (y - x1), turn unstable where x1 > (4 + kx y) / (2 kx)."""
+    x1, x2 = symbol("x1"), symbol("x2")
+    e = x2 - x1
+    M, f = lagrange_equations((d(x1) ** 2 + 1.5 * d(x2) ** 2) / 2, (4.0 - kx * x1) * e**2 / 2, [x1, x2])
+    f = f + 0.4 * sp.Matrix([d(x2) - d(x1), d(x1) - d(x2)])
+    return ServoProblem(
+        [x1, x2], M, f, sp.Matrix([[1, 0]]), sp.Matrix([x2 - 0.5 * e]), [symbol("F")],
+        reference=servodae.rest_to_rest([0.0], [1.0], 0.0, 5.0, profile="smoothstep", rest_order=4),
+        initial_guess={"x1": 0.0, "x2": 0.0}, name="softening",
+    )  # fmt: skip
+
+
+def test_a_change_from_minimum_to_non_minimum_phase_is_reported_with_its_time():
+    kx = 5.0
+    prob = _softening(kx)
+    with pytest.raises(servodae.ModelError, match="change from minimum phase to non-minimum phase at t = ") as err:
+        servodae.solve(prob, "flat", dt=0.01)
+    when = float(re.search(r"non-minimum phase at t = ([0-9.]+) s", str(err.value)).group(1))
+    # the crossing by the criterion derived above, on the causal solution
+    ref = InternalDynamicsReference(prob)
+    t = np.arange(0.0, 5.0 + 1e-9, 0.01)
+    x1 = ref._radau(t, ref.rest_state())[:, ref.form.variable_names.index("x1")]
+    y = np.array([float(prob.reference.evaluate(s, order=0)[0, 0, 0]) for s in t])
+    crossing = t[np.argmax(x1 > (4 + kx * y) / (2 * kx))]
+    assert 0.5 < when < 4.5 and abs(when - crossing) <= 0.011
+
+
+@pytest.mark.parametrize("attr, value", [("pre_actuation", -1.0), ("post_actuation", float("nan")), ("stable_tol", 2.0)])
+def test_a_bad_horizon_is_refused_naming_it(attr, value):
+    prob = nmp_chain()
+    setattr(prob, attr, value)
+    with pytest.raises(servodae.ParameterError, match=rf"{attr} = .* of 'nmp_chain' must be"):
+        servodae.solve(prob, "flat", dt=0.01)

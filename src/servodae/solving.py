@@ -110,7 +110,8 @@ def time_grid(reference, dt: float, t_end: float | None = None) -> np.ndarray:
     """The fixed-step grid ``t0, t0 + dt, ..., t_end`` (default ``t_end``:
     the end of the reference); ``t_end - t0`` must be a multiple of ``dt``."""
     if isinstance(dt, bool) or not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f"step size dt = {dt!r} must be a positive number")
+        shown = f"{float(dt):g}" if isinstance(dt, numbers.Real) and not isinstance(dt, bool) else repr(dt)
+        raise ValueError(f"step size dt = {shown} must be a positive number")
     if isinstance(dt, np.floating) and np.finfo(dt).bits < 64:
         dt = float(str(dt))  # np.float32(0.1) means 0.1, not 0.100000001490116
     dt = float(dt)

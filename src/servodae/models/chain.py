@@ -43,8 +43,11 @@ def chain(
     """
     from ..trajectories import rest_to_rest
 
-    if int(n) != n or n < 1:
-        raise ValueError(f"a chain needs n >= 1 masses, got n = {n!r}")
+    if isinstance(n, bool) or int(n) != n or n < 2:
+        raise ValueError(
+            f"a chain needs n >= 2 masses, got n = {n!r}: one mass driven by F with its own position prescribed is "
+            "fully actuated (F = m y''), not a servo problem"
+        )
     n = int(n)
     x = [_s(f"x{i + 1}") for i in range(n)]
     m = [_s(f"m{i + 1}") for i in range(n)]

@@ -147,7 +147,8 @@ def _params(params: Mapping[Any, float] | None) -> dict[sp.Symbol, float]:
         try:
             val = float(v)
         except (TypeError, ValueError):
-            raise ParameterError(f"parameter {key} = {v!r} is not a number") from None
+            shown = f"an array of shape {np.shape(v)}" if np.ndim(v) else repr(v)
+            raise ParameterError(f"parameter {key} = {shown} is not a number; give one real value (a sweep takes several: servodae.sweep)") from None
         if not np.isfinite(val):
             raise ParameterError(f"parameter {key} = {val} is not finite; give a finite value")
         out[key] = val

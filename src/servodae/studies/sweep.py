@@ -756,7 +756,7 @@ def _run_dask(plan, par, start, end, bounds, scheduler, nw, report) -> list:
 
 
 def _unit(problem, name: str) -> str:
-    units = getattr(getattr(problem, "presentation", None), "units", None) or {}
+    units = problem.units  # the presentation's, else inferred from the equations: servo problems too
     if name in units:
         return units[name]
     for suffix, per in (("_dot", "/s"), ("_hat", "/s"), ("_tilde", "/s^2")):

@@ -443,8 +443,9 @@ def rest_to_rest(
     coefs = s.coefficients
     late = coefs[:, 0, 0] >= 0.5
     coefs[late] = -s._complement[late]
-    coefs = coefs * (gf - g0)[None, :, None]
-    coefs[:, :, 0] += np.where(late[:, None], gf[None, :], g0[None, :])
+    with np.errstate(over="ignore", invalid="ignore"):  # end points near the float limits: refused as not finite below
+        coefs = coefs * (gf - g0)[None, :, None]
+        coefs[:, :, 0] += np.where(late[:, None], gf[None, :], g0[None, :])
     path = RestToRest(s.breakpoints, coefs, exact=True)
     path.start, path.end = g0.copy(), gf.copy()
     path.settings = dict(profile=profile, tau0=tau0, rest_order=rest_order)

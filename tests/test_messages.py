@@ -67,3 +67,42 @@ def test_an_unwritable_output_in_the_command_line_names_one_file(tmp_path, monke
         sol.to_csv(tmp_path / "result.csv")
     assert "None" not in str(err.value) and "elsewhere" not in str(err.value), str(err.value)
     assert str(err.value).endswith(f"'{tmp_path / 'result.csv'}'")
+
+
+def test_no_numpy_reprs_in_messages():
+    import numpy as np
+
+    import servodae
+
+    with pytest.raises(ValueError) as err:
+        servodae.solve(servodae.models.planar(), "flat", dt=np.float64(-1.0))
+    assert str(err.value) == "step size dt = -1 must be a positive number"
+    with pytest.raises(servodae.ParameterError) as err:
+        servodae.models.planar().with_params(m=np.array([1.0, 2.0]))
+    assert "array(" not in str(err.value) and "an array of shape (2,)" in str(err.value) and "servodae.sweep" in str(err.value)
+
+
+def test_end_points_near_the_float_limits_are_refused_without_warnings():
+    import warnings
+
+    import servodae
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow RuntimeWarning with its source line came first
+        with pytest.raises(servodae.ParameterError, match="not finite|NaN or inf"):
+            servodae.rest_to_rest([-1e308], [1e308], 0.0, 1.0)
+
+
+def test_a_chain_of_one_mass_is_refused_by_its_factory():
+    from servodae.models.chain import chain
+
+    with pytest.raises(ValueError, match="n >= 2 masses.*fully actuated"):
+        chain(1)
+
+
+def test_a_sweep_of_a_servo_problem_has_units():
+    import servodae
+    from servodae.models.chain import chain
+
+    ds = servodae.sweep(chain(2), "be-minimal", 0.1, params={"m1": [1.0, 2.0]}).to_dataset()
+    assert ds["F"].attrs["units"] == "N" and ds["x1"].attrs["units"] == "m" and ds["x1_dot"].attrs["units"] == "m/s"

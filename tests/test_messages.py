@@ -106,3 +106,15 @@ def test_a_sweep_of_a_servo_problem_has_units():
 
     ds = servodae.sweep(chain(2), "be-minimal", 0.1, params={"m1": [1.0, 2.0]}).to_dataset()
     assert ds["F"].attrs["units"] == "N" and ds["x1"].attrs["units"] == "m" and ds["x1_dot"].attrs["units"] == "m/s"
+
+
+def test_the_between_grid_ratio_counts_round_off_at_its_level():
+    """An error at the grid points of 1e-13 N is round-off: the ratio of the
+    error between the grid points to it (3e12 before) is taken against the
+    round-off level of the control instead."""
+    from servodae.verification import ROUNDOFF_FLOOR, ControlErrors
+
+    ce = ControlErrors({"F": 1e-13}, {"F": 0.3}, "cubic", 11, 2000, 10, "cubic", {"F": 500.0})
+    name, ratio = ce.worst_ratio()
+    assert name == "F" and ratio == pytest.approx(0.3 / (ROUNDOFF_FLOOR * 500.0))
+    assert ControlErrors({"F": 1e-3}, {"F": 0.3}, "cubic", 11, 2000, 10, "cubic", {"F": 500.0}).worst_ratio()[1] == pytest.approx(300.0)

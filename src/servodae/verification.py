@@ -604,6 +604,11 @@ BETWEEN_MIN_TIMES = 2000
 BETWEEN_MAX_INTERVALS = 4000
 
 
+#: Errors of a control below this fraction of its peak are round-off
+#: (:meth:`ControlErrors.worst_ratio`).
+ROUNDOFF_FLOOR = 1e-10
+
+
 @dataclass(frozen=True)
 class ControlErrors:
     """Max errors of the controls against the exact inverse, at the grid
@@ -634,11 +639,16 @@ class ControlErrors:
     times: int
     intervals: int
     implied: str = ""
+    peaks: dict | None = None
 
     def worst_ratio(self) -> tuple[str, float]:
         """The control whose error between the grid points exceeds its error
-        at them the most, with the ratio."""
-        ratios = {n: self.between[n] / max(self.at_grid[n], 1e-300) for n in self.between}
+        at them the most, with the ratio.  An error at the grid points below
+        the round-off of the control (an exact method: 1e-13 N) counts at
+        that level, so the ratio says how far the grid misses the control,
+        not how small round-off is."""
+        floor = {n: ROUNDOFF_FLOOR * (self.peaks or {}).get(n, 0.0) for n in self.between}
+        ratios = {n: self.between[n] / max(self.at_grid[n], floor[n], 1e-300) for n in self.between}
         name = max(ratios, key=ratios.get)
         return name, ratios[name]
 
@@ -689,6 +699,7 @@ def control_errors(solution, interpolation: str | None = None, per_interval: int
     names = [s.name for s in problem.u]
     ref_grid = solution.reference()
     at_grid = {n: float(np.max(np.abs(U[:, i] - ref_grid[n]))) for i, n in enumerate(names)}
+    peaks = {n: float(np.max(np.abs(ref_grid[n]))) for n in names}
     J = np.unique(np.linspace(0, t.size - 2, min(t.size - 1, BETWEEN_MAX_INTERVALS)).round().astype(int))
     if per_interval is None:
         per_interval = max(BETWEEN_POINTS, -(-BETWEEN_MIN_TIMES // J.size))
@@ -709,7 +720,7 @@ def control_errors(solution, interpolation: str | None = None, per_interval: int
         Uh = make_interp_spline(t, U, k=k)(times)
     ref = (getattr(solution, "_exact", None) or exact_reference(problem))(times)
     between = {n: float(np.max(np.abs(Uh[:, i] - ref[n]))) for i, n in enumerate(names)}
-    return ControlErrors(at_grid, between, label, int(t.size), int(times.size), int(J.size), how)
+    return ControlErrors(at_grid, between, label, int(t.size), int(times.size), int(J.size), how, peaks)
 
 
 # --- the result ---------------------------------------------------------------------

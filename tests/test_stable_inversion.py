@@ -249,3 +249,20 @@ def test_a_bad_horizon_is_refused_naming_it(attr, value):
     setattr(prob, attr, value)
     with pytest.raises(servodae.ParameterError, match=rf"{attr} = .* of 'nmp_chain' must be"):
         servodae.solve(prob, "flat", dt=0.01)
+
+
+def test_the_collocation_has_order_five_in_its_mesh_step():
+    """Radau IIA collocation of the index-1 form: order 2s - 1 = 5 at the mesh points, in the control too."""
+    def force(steps):
+        prob = nmp_chain()
+        prob.stable_steps = steps  # h = 5 s / steps
+        return servodae.solve(prob, "flat", dt=0.2)["F"]
+
+    best = force(400)
+    errs = [np.max(np.abs(force(s) - best)) for s in (25, 50, 100)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(orders - 5.0) < 0.2), (errs, orders)
+    prob = nmp_chain()
+    prob.stable_steps = 0
+    with pytest.raises(servodae.ParameterError, match=r"stable_steps = 0 of 'nmp_chain' must be a whole number"):
+        servodae.solve(prob, "flat", dt=0.2)

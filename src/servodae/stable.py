@@ -47,6 +47,7 @@ problem overrides it, or the horizon itself, by attributes::
     problem.stable_tol = 1e-10       # the cut-off
     problem.pre_actuation = 4.0      # T_pre in s (then tol is not used for it)
     problem.post_actuation = 4.0     # T_post in s
+    problem.stable_steps = 1000      # Radau steps per maneuver (default: see _step)
 
 Hyperbolicity and the sign of every eigenvalue are decided with the scaled
 tolerance :func:`hyperbolic_tolerance` (:data:`HYPERBOLIC_RTOL` times the
@@ -238,10 +239,13 @@ class StableInverse(InternalDynamicsReference):
     """The bounded, non-causal exact inverse of a non-minimum-phase problem
     (see the module docstring).
 
-    :meth:`solve` on a solution's grid (equidistant, starting at ``t0``)
-    returns the grid extended by whole steps to ``[t0 - T_pre, tf +
-    T_post]`` (:meth:`horizon`); on any other times, the values at exactly
-    those times.  Time stepping from ``t0`` is refused (:meth:`start`): the
+    :meth:`solve` on a solution's grid (equidistant, starting at ``t0``:
+    what :func:`servodae.solve` asks for) returns the grid extended by whole
+    steps to ``[t0 - T_pre, tf + T_post]`` (:meth:`horizon`), which the
+    :class:`~servodae.Solution` then covers; on any other times, and when
+    the reference is called (``ref(t)``, :func:`servodae.flat_solution`,
+    ``Solution.reference()``), the values at exactly the times asked for,
+    computed on a mesh through them over the whole horizon.  Time stepping from ``t0`` is refused (:meth:`start`): the
     internal dynamics are unstable, and the start of the maneuver is not at
     rest.
 
@@ -307,9 +311,17 @@ class StableInverse(InternalDynamicsReference):
             "inverse (stable inversion with pre- and post-actuation, servodae.stable)"
         )
 
-    def solve(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Unknowns of (13) of the bounded solution: ``(times, Y, gam)``,
-        on the extended grid for a solution's grid (see the class docstring)."""
+    def __call__(self, t) -> dict[str, np.ndarray]:
+        """All quantities by name at exactly the times ``t`` (never extended)."""
+        t, Y, gam = self.solve(t, extend=False)
+        out = self.form.named(Y, gam)
+        out["t"] = t
+        return out
+
+    def solve(self, t, extend: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unknowns of (13) of the bounded solution: ``(times, Y, gam)``; with
+        ``extend``, on the extended grid for a solution's grid (see the class
+        docstring)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if self.initial:
             raise ModelError(
@@ -318,11 +330,11 @@ class StableInverse(InternalDynamicsReference):
             )
         if t.size > 1 and not np.all(np.diff(t) > 0):
             ts, inverse = np.unique(t, return_inverse=True)
-            _, Ys, _ = self.solve(ts)
+            _, Ys, _ = self.solve(ts, extend=False)
             return t, Ys[inverse], self.form.jets(t)
-        out = self._grid(t)
+        out = self._grid(t) if extend else t
         memo = self.crane.cache("_internal_solutions", dict)
-        key = ("stable-bvp", tuple(self.crane.param_values()), id(self.crane.reference), self.horizon(), out.tobytes())
+        key = ("stable-bvp", tuple(self.crane.param_values()), id(self.crane.reference), self.horizon(), self._step(), out.tobytes())
         if key not in memo:
             Y = self._bvp(out)
             while len(memo) >= 4 * self.MEMO_ENTRIES:  # a few solutions kept, as the causal reference does
@@ -334,13 +346,28 @@ class StableInverse(InternalDynamicsReference):
         return out, Y.copy(), self.form.jets(out)
 
     # -- the boundary-value problem ----------------------------------------------------
+    def _step(self) -> float:
+        """The longest Radau step: ``(tf - t0) / problem.stable_steps`` if set, else
+        ``min((tf - t0) / BVP_STEPS, BVP_RATE / max |lambda|)``."""
+        path = self.crane.reference
+        span = path.tf - path.t0
+        steps = getattr(self.crane, "stable_steps", None)
+        if steps is not None:
+            if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or steps < 1:
+                raise ParameterError(
+                    f"stable_steps = {steps!r} of {self.crane.name!r} must be a whole number of Radau steps per "
+                    f"maneuver >= 1 (default: {BVP_STEPS}, or more for fast internal dynamics); delete it for the default"
+                )
+            return span / int(steps)
+        ev = np.concatenate(self.eq.eigenvalues)
+        return min(span / BVP_STEPS, BVP_RATE / max(float(np.max(np.abs(ev))), 1e-300))
+
     def _mesh(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The Radau mesh over the horizon through every output time; the output's indices in it."""
         path = self.crane.reference
         pre, post = self.horizon()
         a, b = min(path.t0 - pre, out[0]), max(path.tf + post, out[-1])
-        ev = np.concatenate(self.eq.eigenvalues)
-        h = min((path.tf - path.t0) / BVP_STEPS, BVP_RATE / max(float(np.max(np.abs(ev))), 1e-300))
+        h = self._step()
         knots = np.unique(np.concatenate([[a], out, [b]]))
         pieces = [knots[:1]]
         for lo, hi in zip(knots[:-1], knots[1:]):

@@ -95,4 +95,6 @@ def nmp_chain(
         "non-minimum phase for alpha > 0 (stable inversion)"
     )
     problem.presentation = PRESENTATION
+    # time stepping from t0 is refused on a non-minimum-phase problem: its exact inverse is the default
+    problem.default_method = "flat" if alpha > 0 else "be-minimal"
     return problem

@@ -6,7 +6,11 @@ method covers (Sects. 2-4) but its two cranes do not exercise.
 * the planar crane with a spring-damper absorber on its trolley: internal
   dynamics (Remark 6), REF the index-1 form integrated on fine steps;
 * the double-pendulum crane (hook and load on two ropes): index 7 (only in
-  the full report: its kernels take minutes to compile once).
+  the full report: its kernels take minutes to compile once);
+* non-minimum phase: the two-mass chain with its output beyond the second
+  mass, whose bounded inverse is non-causal (:mod:`servodae.stable`): the
+  controls on the extended grid, and the order of the collocation in its
+  mesh instead of time-stepping methods (which it refuses).
 
 Each section shows NUM against the exact (or reference) controls, the
 motion of every coordinate, the fitted convergence orders and the forward
@@ -42,6 +46,8 @@ class Case:
     #: process takes the cases longest first, and the main process does
     #: itself any it reaches before the worker has started it.
     seconds: float = 1.0
+    #: A non-minimum-phase problem: its stable inverse on the extended grid; ``dts`` are Radau mesh steps.
+    noncausal: bool = False
 
 
 def _chain(n: int):
@@ -54,6 +60,12 @@ def _absorber():
     from ..models.absorber import absorber_crane
 
     return absorber_crane()
+
+
+def _nmp_chain():
+    from ..models.nmp_chain import nmp_chain
+
+    return nmp_chain()
 
 
 def _double_pendulum():
@@ -107,6 +119,20 @@ CASES: tuple[Case, ...] = (
         full_only=True,
         seconds=25.0,
     ),
+    Case(
+        "nmp_chain",
+        "Non-minimum phase: two-mass chain with the output y = x2 + alpha (x2 - x1) (stable inversion)",
+        _nmp_chain,
+        ("flat",),
+        (0.2, 0.1, 0.05, 0.025),
+        0.02,
+        "The internal dynamics have eigenvalues 2.591 and -2.058 1/s: integrated from rest they diverge, so the "
+        "exact inverse is the bounded solution of a boundary-value problem on the extended interval; the force "
+        "starts before the maneuver (pre-actuation) and goes on after it, decaying like exp(2.591 t) and "
+        "exp(-2.058 t). Time stepping from t0 is refused.",
+        seconds=8.0,
+        noncausal=True,
+    ),
 )
 
 
@@ -159,6 +185,8 @@ def run_case(case: Case, root: Path) -> dict:
     """
     import servodae
 
+    if case.noncausal:
+        return _run_noncausal(case, root)
     prob = case.make()
     fine = np.linspace(prob.reference.t0, prob.reference.tf, 801)
     ref = servodae.flat_solution(prob, fine)
@@ -208,6 +236,49 @@ def run_case(case: Case, root: Path) -> dict:
     check = servodae.verify(exact)
     return {
         "intro": f"{prob.name}: {structure}. {case.what}",
+        "figures": figs,
+        "table": table,
+        "check": float(check.max_deviation),
+    }
+
+
+def _run_noncausal(case: Case, root: Path) -> dict:
+    """:func:`run_case` of a non-minimum-phase problem: the stable inverse on
+    its extended grid, its convergence in the Radau mesh step (``case.dts``,
+    ``problem.stable_steps``) against a mesh twice as fine as the finest
+    (order 5: its own error is 1/32 of the finest's), and the forward check."""
+    import servodae
+
+    prob = case.make()
+    sol = servodae.solve(prob, "flat", dt=case.figure_dt)
+    t0, tf = sol.maneuver
+    controls = [s.name for s in prob.controls]
+    coords = [s.name for s in prob.driven_coordinates]
+    write_csv(root / "csv" / f"beyond_{case.name}_ref.csv", {"t": sol.t, **{n: sol[n] for n in controls + coords}})
+    ext = f"t = {sol.t[0]:g} ... {sol.t[-1]:g} s around the maneuver t = {t0:g} ... {tf:g} s"
+    figs = []
+    for part, names, cap in (
+        ("controls", controls, f"The non-causal controls of the stable inverse on the extended grid, {ext}. {case.what}"),
+        ("motion", coords, f"Every coordinate of the stable inverse, {ext}: at rest at both ends of the extended grid."),
+    ):
+        _plot(root / "fig" / f"beyond_{case.name}_{part}.png", sol.t, sol.values, None, names, f"{prob.name}: stable inverse ({part})", "")
+        figs.append((f"fig/beyond_{case.name}_{part}.png", cap, [f"csv/beyond_{case.name}_ref.csv"]))
+    span = prob.reference.tf - prob.reference.t0
+    coarse = 0.2  # output grid of the mesh study: a node of every mesh
+
+    def at(h):
+        p = case.make()
+        p.stable_steps = int(round(span / h))
+        return servodae.solve(p, "flat", dt=coarse)
+
+    best = at(min(case.dts) / 2)
+    errs = [max(float(np.max(np.abs(at(h)[c] - best[c]))) for c in controls) for h in case.dts]
+    write_csv(root / "csv" / f"beyond_{case.name}_convergence_flat.csv", {"dt": np.array(case.dts), "max_control_error": np.array(errs)})
+    table = [{"method": "flat (stable inverse; dt: Radau mesh step)", "dts": list(case.dts), "errors": errs, "order": _order(case.dts, errs)}]
+    check = servodae.verify(sol)
+    return {
+        "intro": f"{prob.name}: index-1 form (13) with unstable internal dynamics; non-causal controls, "
+        f"{t0 - sol.t[0]:.3g} s of pre-actuation and {sol.t[-1] - tf:.3g} s of post-actuation. {case.what}",
         "figures": figs,
         "table": table,
         "check": float(check.max_deviation),

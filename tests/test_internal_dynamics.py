@@ -101,3 +101,30 @@ def test_a_grid_asked_for_again_is_not_integrated_again(crane, monkeypatch):
         InternalDynamicsReference(crane)(t[:-1])
     with pytest.raises(ZeroDivisionError):
         InternalDynamicsReference(crane.with_params(m=1.1 * crane.params[servodae.symbol("m")]))(t)
+
+
+def test_internal_dynamics_with_a_coordinate_map_start_in_every_form():
+    """The absorber crane with minimal coordinates (s, l, y, phi): the
+    coordinate map needs y'' at the start, which the index-1 form keeps
+    differential (KeyError: y_ddot before); the minimal form then gives the
+    redundant form's controls."""
+    import copy
+
+    import sympy as sp
+
+    from servodae import symbol as S
+    from servodae.models.absorber import absorber_crane
+
+    crane = absorber_crane()
+    s, l, y, phi = (S(n) for n in "s l y phi".split())
+    mapped = copy.copy(crane)
+    mapped._drop_caches()
+    mapped.minimal = ([s, l, y, phi], sp.Matrix([s, l, y, s + l * sp.sin(phi), -l * sp.cos(phi)]))
+    mapped.initial_guess = {**crane.initial_guess, phi: 0.0}
+    red = servodae.solve(mapped, "be-redundant", dt=0.05)
+    coarse, fine = (servodae.solve(mapped, "be-minimal", dt=dt).errors() for dt in (0.05, 0.025))
+    for n in ("F_t", "M_w"):
+        # backward Euler on (21), order 1 against the integrated index-1 form, as on (25)
+        assert 1.6 < coarse[n] / fine[n] < 2.4, (n, coarse[n], fine[n])
+        assert coarse[n] < 3 * red.errors()[n]
+    assert red["F_t"][0] == pytest.approx(servodae.solve(crane, "be-redundant", dt=0.05)["F_t"][0], rel=1e-12)

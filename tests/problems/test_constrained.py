@@ -184,3 +184,42 @@ def test_crane_methods_are_refused_by_name(crank):
     with pytest.raises(servodae.ModelError, match="needs a servo problem with holonomic constraints"):
         servodae.formulation(servodae.models.planar(), "constrained")
     assert REDUCTIONS["constrained"].methods["be"] == "be-constrained"
+
+
+def test_from_mechanics_with_loop_closures_gives_the_constrained_form(crank, exact):
+    """The slider-crank of the issue, written with sympy.physics.mechanics:
+    LagrangesMethod with the two loop closures as hol_coneqs and outputs=[x]."""
+    from sympy.physics.mechanics import LagrangesMethod, Lagrangian, Particle, Point, ReferenceFrame, RigidBody, dynamicsymbols, inertia
+
+    th, ph, x, tau = dynamicsymbols("theta phi x tau")
+    r, L, m1, m2, m3, J1, g = sp.symbols("r L m1 m2 m3 J1 g")
+    N, O = ReferenceFrame("N"), Point("O")
+    A = N.orientnew("A", "Axis", [th, N.z])  # crank
+    R = N.orientnew("R", "Axis", [-ph, N.z])  # rod
+    P = O.locatenew("P", r * A.x)  # crank pin
+    C1 = O.locatenew("C1", r / 2 * A.x)
+    C2 = P.locatenew("C2", L / 2 * R.x)
+    S = O.locatenew("S", x * N.x)
+    for pt in (P, C1, C2, S):
+        pt.set_vel(N, pt.pos_from(O).dt(N))
+    crank_body = RigidBody("crank", C1, A, m1, (inertia(A, 0, 0, J1 - m1 * r**2 / 4), C1))
+    rod = RigidBody("rod", C2, R, m2, (inertia(R, 0, 0, m2 * L**2 / 12), C2))
+    slider = Particle("slider", S, m3)
+    crank_body.potential_energy = m1 * g * C1.pos_from(O).dot(N.y)
+    rod.potential_energy = m2 * g * C2.pos_from(O).dot(N.y)
+    closure = (P.pos_from(O) + L * R.x - S.pos_from(O)).to_matrix(N)[:2, 0]
+    lm = LagrangesMethod(Lagrangian(N, crank_body, rod, slider), [th, ph, x], hol_coneqs=list(closure), forcelist=[(A, tau * N.z)], frame=N)
+    lm.form_lagranges_equations()
+    prob = servodae.from_mechanics(
+        lm, outputs=[x], params={s.name: v for s, v in crank.params.items()}, reference=crank.reference,
+        initial_guess={s.name: v for s, v in crank.initial_guess.items()}, name="slider_crank_mechanics",
+    )
+    assert isinstance(prob, ConstrainedServoProblem) and prob.m == 2
+    sol = servodae.solve(prob, "flat", dt=0.01)
+    assert np.max(np.abs(sol["tau"] - exact["tau"])) < 1e-12 * np.max(np.abs(exact["tau"]))
+    # the same loop closures, so the same joint forces (SymPy's lambda and servodae's agree in sign)
+    for name in ("lambda1", "lambda2"):
+        assert np.max(np.abs(sol[name] - exact[name])) < 1e-12 * np.max(np.abs(exact[name])), name
+    assert servodae.verify(sol).max_deviation < 1e-6
+    be = servodae.solve(prob, "be-constrained", dt=0.01)
+    assert be.errors()["tau"] == pytest.approx(servodae.solve(crank, "be-constrained", dt=0.01).errors()["tau"], rel=1e-8)

@@ -80,7 +80,9 @@ def from_mechanics(
         when it has holonomic constraints and by Kane's method otherwise.
     outputs : sequence of expressions, length a, optional
         The servo outputs ``s(q)`` in the model's coordinates (functions of
-        time or names): gives a :class:`ServoProblem` (1a)-(1b).  One
+        time or names): gives a :class:`ServoProblem` (1a)-(1b), or, for a
+        model with holonomic constraints (``hol_coneqs``: closed loops), a
+        :class:`~servodae.problems.ConstrainedServoProblem`.  One
         expression alone is one output (as are one coordinate for ``load``
         and one control for ``controls``).
     load : sequence of coordinates, length a, optional
@@ -183,15 +185,14 @@ def from_mechanics(
     if load is None:
         if outputs is None:
             raise ModelError("give outputs=[...] (a ServoProblem in minimal coordinates) or load=[...] (a CraneProblem)")
-        if g.shape[0]:
-            raise ModelError(
-                f"the model has {g.shape[0]} holonomic constraints: give load=[...] for a crane in redundant "
-                "coordinates, or write it in minimal coordinates for a ServoProblem"
-            )
         s = sp.Matrix([_real(e) for e in outputs])
         rates = {str(v) for v in s.free_symbols if v.name.endswith(("_dot", "_ddot"))}
         if rates:
             raise ModelError(f"the outputs must depend on the coordinates only, they contain {sorted(rates)}")
+        if g.shape[0]:  # closed loops: redundant coordinates, outputs s(q)
+            from .constrained import ConstrainedServoProblem
+
+            return ConstrainedServoProblem(qs, M, f, BT.T, g, s, u, **common, **kw)
         return ServoProblem(qs, M, f, BT.T, s, u, **common, **kw)
     x = _as_symbols(load, "load coordinates")
     unknown = [s.name for s in x if s not in qs]

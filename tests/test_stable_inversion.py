@@ -266,3 +266,35 @@ def test_the_collocation_has_order_five_in_its_mesh_step():
     prob.stable_steps = 0
     with pytest.raises(servodae.ParameterError, match=r"stable_steps = 0 of 'nmp_chain' must be a whole number"):
         servodae.solve(prob, "flat", dt=0.2)
+
+
+@pytest.fixture(scope="module")
+def shared_chain():
+    return nmp_chain()  # one problem: the bounded solution on each grid is computed once
+
+
+@pytest.mark.parametrize(
+    "method, orders",
+    [("be-minimal", {"F": 1, "x1_dot": 1, "x1": 1}), ("radau-minimal", {"F": 2, "x1_dot": 3, "x1": 5})],
+)
+def test_time_stepping_over_the_extended_horizon_has_the_declared_orders(shared_chain, method, orders):
+    """Backward Euler and Radau IIA on the index-3 form (21) as one boundary-value problem over the
+    extended grid (servodae.stable.time_stepping), against the bounded solution: the orders the
+    integrators declare for an index-3 DAE (positions / velocities / controls: 1, 1, 1 and 5, 3, 2)."""
+    from servodae.stable import time_stepping
+
+    sols = [time_stepping(shared_chain, method, dt) for dt in (0.1, 0.05)]
+    assert all(s.maneuver == (0.0, 5.0) and s.t[0] < -7.0 for s in sols)
+    errs = [s.errors() for s in sols]
+    for name, p in orders.items():
+        assert math.log2(errs[0][name] / errs[1][name]) == pytest.approx(p, abs=0.1), (name, errs)
+    assert errs[1]["F"] < (3e-2 if method == "be-minimal" else 5e-4)  # N, on a force of 0.5 N (0.024, 3.8e-4)
+
+
+def test_time_stepping_names_the_methods_it_can_discretize(shared_chain):
+    from servodae.stable import time_stepping
+
+    with pytest.raises(servodae.ModelError, match=r"method 'bdf2' has no boundary-value discretization .* choose one of .*be-minimal"):
+        time_stepping(shared_chain, "bdf2", 0.1)
+    with pytest.raises(servodae.ModelError, match=r"'chain2' is not non-minimum phase"):
+        time_stepping(servodae.models.two_mass_chain(), "be-minimal", 0.1)

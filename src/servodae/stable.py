@@ -36,6 +36,17 @@ whole horizon as one nonlinear system):
   a sparse LU factorization (:func:`scipy.sparse.linalg.splu`) and a
   backtracking line search, from the two equilibria.
 
+The same system with another form and tableau is what a time-stepping
+method becomes on such a problem (:func:`time_stepping`, issue 23 item 2):
+backward Euler (one stage, ``c = 1``) or Radau IIA on the index-3 forms
+(``be-minimal``, ``radau-minimal``, ``be-redundant``, ``radau``) or on (13)
+(``be-index1``, ``radau-index1``) over the extended grid, its left end the
+form's consistent state made from ``x_0 + Zu c``; measured against the
+bounded solution they keep the orders they declare for index 3 (backward
+Euler 1; Radau IIA 5 / 3 / 2 in positions / velocities / controls).
+:func:`servodae.solve` refuses time stepping on these problems (it steps
+from ``t0``).
+
 The horizon: ``T_pre = ln(1 / tol) / min Re(lambda)`` over the unstable
 eigenvalues at the start equilibrium, ``T_post = ln(1 / tol) / min
 |Re(lambda)|`` over the stable ones at the end, so that the internal state
@@ -99,6 +110,7 @@ __all__ = [
     "classify",
     "extended_grid",
     "hyperbolic_tolerance",
+    "time_stepping",
 ]
 
 #: Relative deviation from rest left at the ends of the extended horizon.
@@ -308,7 +320,8 @@ class StableInverse(InternalDynamicsReference):
             f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue {_fmt(lam)} "
             f"at t = {self.eq.times[0]:g} s, mode ({format_mode(self.form.variable_names[: 2 * self.nq], v)}); time "
             "stepping from t0 diverges and its start is not at rest: method 'flat' gives the bounded, non-causal "
-            "inverse (stable inversion with pre- and post-actuation, servodae.stable)"
+            "inverse (stable inversion with pre- and post-actuation), and servodae.stable.time_stepping(problem, "
+            "method, dt) the method's discretization over the extended horizon with its boundary conditions"
         )
 
     def __call__(self, t) -> dict[str, np.ndarray]:
@@ -377,128 +390,296 @@ class StableInverse(InternalDynamicsReference):
         mesh = np.concatenate(pieces)
         return mesh, np.searchsorted(mesh, out)
 
-    def _bvp(self, out: np.ndarray) -> np.ndarray:
-        from scipy import sparse
+    def _boundary(self):
+        """The boundary conditions in the internal states ``x = (q, q_dot)``:
+        ``x(left) = x_0 + Zu c`` (``Zu``: the unstable invariant subspace of
+        the start equilibrium, from the ordered real Schur form, ``c`` free),
+        ``R (x(right) - x_1) = 0`` (``R``: the rows orthogonal to the stable
+        invariant subspace of the end equilibrium)."""
         from scipy.linalg import schur
-        from scipy.sparse.linalg import splu
 
-        from .integrators import RadauIIA
-
-        f, nq = self.form, self.nq
-        n, m = f.n, 2 * nq
-        mesh, idx = self._mesh(out)
-        N = mesh.size - 1
-        h = np.diff(mesh)
-        c, W = RadauIIA.c, RadauIIA.W
-        ts = (mesh[:-1, None] + c[None, :] * h[:, None]).ravel()  # stage times, (3N,)
-        gam = f.jets(ts)
-        par = f.params
-        (t0, tf), (ye0, ye1) = self.eq.times, self.eq.states
-        # boundary rows: no stable component at the left end, no unstable one at the right end
+        m = 2 * self.nq
         Z0 = schur(self.eq.matrices[0], output="real", sort=lambda x, y=0.0: x > 0)[1]
         Z1 = schur(self.eq.matrices[1], output="real", sort=lambda x, y=0.0: x < 0)[1]
         nu, ns = self.eq.unstable(0).size, self.eq.stable(1).size
-        L, R = Z0[:, nu:].T, Z1[:, ns:].T
-        # unknowns: x at mesh[0], then the three stage values of every interval
-        U = np.empty(m + 3 * N * n)
-        U[:m] = ye0[:m]
-        w = np.clip((ts - t0) / max(tf - t0, 1e-300), 0.0, 1.0)[:, None]
-        U[m:] = ((1 - w) * ye0[None, :] + w * ye1[None, :]).ravel()
-        nst = 3 * N
-        # sparsity: stage block b = 3j + i; its columns: itself, the stages of interval j, the previous end
-        blk = np.arange(nst)
-        j_of = blk // 3
-        col0 = m + blk * n  # first column of stage b
-        prev0 = np.where(j_of == 0, 0, m + (3 * j_of - 1) * n)  # first column of the previous end's x
-        rr, cc = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        rm, cm = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
-        Wsum = W.sum(axis=1)
-        r = np.empty(n)
-        Jy = np.empty((n, n))
-        Jyp = np.empty((n, m))
-        JY = np.empty((nst, n, n))
-        JP = np.empty((nst, n, m))
-        Rv = np.empty((nst, n))
-        res = self._mod._resjac
+        return Z0[:, :nu], self.eq.states[0][:m], Z1[:, ns:].T, self.eq.states[1][:m]
 
-        def evaluate(U):
-            Y = U[m:].reshape(nst, n)
-            X = Y[:, :m].reshape(N, 3, m)
-            Xprev = np.vstack([U[None, :m], X[:-1, 2]])  # (N, m)
-            Xp = (np.einsum("ik,jkm->jim", W, X) - Wsum[None, :, None] * Xprev[:, None, :]) / h[:, None, None]
-            Xp = Xp.reshape(nst, m)
-            for b in range(nst):
-                Jy.fill(0.0)
-                Jyp.fill(0.0)
-                res(Y[b], Xp[b], gam[b], par, r, Jy, Jyp)
-                Rv[b] = r
-                JY[b] = Jy
-                JP[b] = Jyp
-            F = np.concatenate([Rv.ravel(), L @ (U[:m] - ye0[:m]), R @ (X[-1, 2] - ye1[:m])])
-            return F
+    def _bvp(self, out: np.ndarray) -> np.ndarray:
+        from .integrators import RadauIIA
 
-        def jacobian():
-            rows, cols, vals = [], [], []
-            base = (blk * n)[:, None, None]
-            rows.append((base + rr[None]).ravel())
-            cols.append((col0[:, None, None] + cc[None]).ravel())
-            vals.append(JY.ravel())
-            i_of = blk % 3
-            for k in range(3):
-                scale = W[i_of, k] / h[j_of]
-                rows.append((base + rm[None]).ravel())
-                cols.append(((m + (3 * j_of + k) * n)[:, None, None] + cm[None]).ravel())
-                vals.append((JP * scale[:, None, None]).ravel())
-            rows.append((base + rm[None]).ravel())
-            cols.append((prev0[:, None, None] + cm[None]).ravel())
-            vals.append((JP * (-Wsum[i_of] / h[j_of])[:, None, None]).ravel())
-            nb = nst * n
-            rows.append(nb + np.repeat(np.arange(L.shape[0]), m))
-            cols.append(np.tile(np.arange(m), L.shape[0]))
-            vals.append(L.ravel())
-            last = m + (nst - 1) * n
-            rows.append(nb + L.shape[0] + np.repeat(np.arange(R.shape[0]), m))
-            cols.append(last + np.tile(np.arange(m), R.shape[0]))
-            vals.append(R.ravel())
-            size = U.size
-            return sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size))
+        f, nq = self.form, self.nq
+        m = 2 * nq
+        mesh, idx = self._mesh(out)
+        Zu, xe0, R, xe1 = self._boundary()
+        ye0, ye1 = self.eq.states
 
-        Fv = evaluate(U)
-        norm = np.max(np.abs(Fv))
-        for _ in range(self.NEWTON_ITERATIONS):
-            try:
-                step = splu(jacobian()).solve(-Fv)
-            except RuntimeError:
-                raise ConvergenceError(
-                    f"stable inverse of {self.crane.name!r}: the Jacobian of the boundary-value problem is singular "
-                    "(the boundary conditions do not fix the internal dynamics; check with servodae analyze)"
-                ) from None
-            lam = 1.0
-            while True:
-                trial = U + lam * step
-                Ft = evaluate(trial)
-                nt = np.max(np.abs(Ft))
-                if nt < norm or lam < 1e-3 or nt <= 1e-13 * (1 + np.max(np.abs(trial))):
-                    break
-                lam /= 2
-            U, Fv, norm = trial, Ft, nt
-            if np.max(np.abs(lam * step)) <= 1e-10 * (1 + np.max(np.abs(U))):
-                break
-        else:
-            b = int(np.argmax(np.max(np.abs(Fv[: nst * n].reshape(nst, n)), axis=1)))
-            raise ConvergenceError(
-                f"stable inverse of {self.crane.name!r}: Newton's method on the boundary-value problem did not converge "
-                f"(largest residual {norm:.3g} at t = {ts[b]:.6g} s); check the trajectory's feasibility or set a "
-                "shorter pre_actuation/post_actuation"
-            )
-        Y = U[m:].reshape(nst, n)
-        ends = np.empty((N + 1, n))
-        ends[1:] = Y[2::3]
-        z, _ = self._algebraic(float(mesh[0]), U[:nq], U[nq:m], ye0[m:].copy(), np.zeros(nq), f.jets([mesh[0]])[0])
-        ends[0, :m], ends[0, m:] = U[:m], z
+        def left(cvec):
+            return xe0 + Zu @ cvec, Zu
+
+        ts = (mesh[:-1, None] + RadauIIA.c[None, :] * np.diff(mesh)[:, None]).ravel()
+        w = np.clip((ts - self.eq.times[0]) / max(self.eq.times[1] - self.eq.times[0], 1e-300), 0.0, 1.0)[:, None]
+        guess = (1 - w) * ye0[None, :] + w * ye1[None, :]
+        c, Y = collocation(self, f, RadauIIA.c, RadauIIA.W, mesh, left, np.zeros(Zu.shape[1]), np.arange(m), R, xe1, guess)
+        ends = np.empty((mesh.size, f.n))
+        ends[1:] = Y[RadauIIA.c.size - 1 :: RadauIIA.c.size]
+        x0 = left(c)[0]
+        z, _ = self._algebraic(float(mesh[0]), x0[:nq], x0[nq:], ye0[m:].copy(), np.zeros(nq), f.jets([mesh[0]])[0])
+        ends[0, :m], ends[0, m:] = x0, z
         return ends[idx]
 
     NEWTON_ITERATIONS = 30
+
+
+def collocation(ref, form, c, W, mesh, left, c0, right_cols, R, x_right, guess):
+    """Collocation of ``form`` (residual ``F(y, x', gamma) = 0``, differential
+    part ``x = y[:m]``) over the whole ``mesh`` as one sparse nonlinear system.
+
+    On every interval ``[t_j, t_j + h]`` the stage values ``Y_ji`` at ``t_j +
+    c_i h`` satisfy ``F(Y_ji, (1/h) sum_k W_ik (X_jk - X_j), gamma) = 0`` (a
+    stiffly accurate Runge-Kutta method: ``c_s = 1``, so the last stage is the
+    value at ``t_j + h``; backward Euler is ``c = [1], W = [[1]]``, Radau IIA
+    its 3-stage tableau).  ``X_0 = left(c)[0]`` is the differential part at
+    ``mesh[0]`` with ``left(c)[1]`` its Jacobian in the free parameters ``c``;
+    ``R (y_N[right_cols] - x_right) = 0`` closes the system.  Newton's method
+    with a sparse LU and a backtracking line search from ``guess`` (stage
+    values, (s N, n)); returns ``(c, Y)``.
+
+    Raises
+    ------
+    ConvergenceError
+        Naming the largest residual's time.
+    """
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    n = form.n
+    x_left0, _ = left(c0)
+    m = x_left0.size
+    s_ = len(c)
+    N = mesh.size - 1
+    h = np.diff(mesh)
+    ts = (mesh[:-1, None] + np.asarray(c)[None, :] * h[:, None]).ravel()
+    gam = form.jets(ts)
+    par = form.params
+    nc, nst, nr = len(c0), s_ * N, R.shape[0]
+    if nc != nr:
+        raise ModelError(f"{ref.crane.name!r}: {nc} free parameters at the left end but {nr} conditions at the right end")
+    blk = np.arange(nst)
+    j_of, i_of = blk // s_, blk % s_
+    Wsum = W.sum(axis=1)
+    rr, cc = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    rm, cm = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    r = np.empty(n)
+    Jy = np.empty((n, n))
+    Jyp = np.empty((n, m))
+    JY = np.empty((nst, n, n))
+    JP = np.empty((nst, n, m))
+    Rv = np.empty((nst, n))
+    res = ref._mod._resjac if form is ref.form else form.kernels.module._resjac
+    size = nc + nst * n
+
+    def evaluate(U):
+        x0, dx0 = left(U[:nc])
+        Y = U[nc:].reshape(nst, n)
+        X = Y[:, :m].reshape(N, s_, m)
+        Xprev = np.vstack([x0[None, :], X[:-1, -1]])
+        Xp = ((np.einsum("ik,jkm->jim", W, X) - Wsum[None, :, None] * Xprev[:, None, :]) / h[:, None, None]).reshape(nst, m)
+        for b in range(nst):
+            Jy.fill(0.0)
+            Jyp.fill(0.0)
+            res(Y[b], Xp[b], gam[b], par, r, Jy, Jyp)
+            Rv[b], JY[b], JP[b] = r, Jy, Jyp
+        return np.concatenate([Rv.ravel(), R @ (Y[-1, right_cols] - x_right)]), dx0
+
+    def jacobian(dx0):
+        rows, cols, vals = [], [], []
+        base = (blk * n)[:, None, None]
+        rows.append((base + rr[None]).ravel())
+        cols.append((nc + blk * n)[:, None, None] + cc[None])
+        vals.append(JY.ravel())
+        for k in range(s_):
+            rows.append((base + rm[None]).ravel())
+            cols.append((nc + (s_ * j_of + k) * n)[:, None, None] + cm[None])
+            vals.append((JP * (W[i_of, k] / h[j_of])[:, None, None]).ravel())
+        later = j_of > 0  # the previous interval's end; the first interval's start is left(c)
+        prev = nc + (s_ * j_of[later] - 1) * n
+        rows.append((base[later] + rm[None]).ravel())
+        cols.append(prev[:, None, None] + cm[None])
+        vals.append((JP[later] * (-Wsum[i_of[later]] / h[j_of[later]])[:, None, None]).ravel())
+        first = np.flatnonzero(~later)
+        D = -np.einsum("bnm,mc->bnc", JP[first] * (Wsum[i_of[first]] / h[0])[:, None, None], dx0)
+        rows.append(np.repeat(first * n, n * nc) + np.tile(np.repeat(np.arange(n), nc), first.size))
+        cols.append(np.tile(np.arange(nc), first.size * n))
+        vals.append(D.ravel())
+        nb = nst * n
+        rows.append(nb + np.repeat(np.arange(nr), len(right_cols)))
+        cols.append(nc + (nst - 1) * n + np.tile(np.asarray(right_cols), nr))
+        vals.append(R.ravel())
+        cols = [np.ravel(x) for x in cols]
+        return sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size))
+
+    U = np.concatenate([np.asarray(c0, dtype=float), np.asarray(guess, dtype=float).ravel()])
+    Fv, dx0 = evaluate(U)
+    norm = np.max(np.abs(Fv))
+    for _ in range(StableInverse.NEWTON_ITERATIONS):
+        try:
+            step = splu(jacobian(dx0)).solve(-Fv)
+        except RuntimeError:
+            raise ConvergenceError(
+                f"stable inverse of {ref.crane.name!r}: the Jacobian of the boundary-value problem is singular "
+                "(the boundary conditions do not fix the internal dynamics; check with servodae analyze)"
+            ) from None
+        lam = 1.0
+        while True:
+            trial = U + lam * step
+            Ft, dxt = evaluate(trial)
+            nt = np.max(np.abs(Ft))
+            if nt < norm or lam < 1e-3 or nt <= 1e-13 * (1 + np.max(np.abs(trial))):
+                break
+            lam /= 2
+        U, Fv, dx0, norm = trial, Ft, dxt, nt
+        if np.max(np.abs(lam * step)) <= 1e-10 * (1 + np.max(np.abs(U))):
+            return U[:nc], U[nc:].reshape(nst, n)
+    b = int(np.argmax(np.max(np.abs(Fv[: nst * n].reshape(nst, n)), axis=1)))
+    raise ConvergenceError(
+        f"stable inverse of {ref.crane.name!r}: Newton's method on the boundary-value problem did not converge "
+        f"(largest residual {norm:.3g} at t = {ts[b]:.6g} s); check the trajectory's feasibility or set a "
+        "shorter pre_actuation/post_actuation"
+    )
+
+
+#: Integrators whose discretization :func:`time_stepping` sets up over the extended horizon.
+TABLEAUS = {"be": "backward Euler", "radau": "3-stage Radau IIA"}
+
+
+def _tableau(integrator: str):
+    from .integrators import RadauIIA
+
+    if integrator == "be":
+        return np.array([1.0]), np.array([[1.0]])
+    return RadauIIA.c, RadauIIA.W
+
+
+def _converter(problem, flat, form):
+    """Unknowns of (13) (``(T, n)``, with their jets) -> unknowns of ``form``: the consistent
+    start of :meth:`~servodae.reference._Reference.start` at every row."""
+    from .reference import _selection, state_from
+
+    cols = _selection(problem, flat, form)
+    a3 = 3 * problem.a
+
+    def convert(Y1: np.ndarray, gam: np.ndarray) -> np.ndarray:
+        vals = flat.named(Y1, gam)
+        if cols is None:
+            return np.array([form.y_from_state(state_from(problem, vals, gam[k, :a3], k)) for k in range(Y1.shape[0])])
+        names, idx = cols
+        return np.concatenate([np.column_stack([vals[n] for n in names]), gam[:, :a3]], axis=1)[:, idx]
+
+    return convert
+
+
+def time_stepping(problem, method: str, dt: float):
+    """A time-stepping method's discretization of the stable inverse:
+    ``method``'s form (the index-3 forms of ``be-minimal``, ``be-redundant``,
+    ``radau-minimal``, ``radau``, or the index-1 form of ``be-index1``,
+    ``radau-index1``) discretized by its integrator (backward Euler or Radau
+    IIA) on the extended grid of step ``dt`` as one sparse nonlinear system
+    with the boundary conditions of the stable inverse (Taylor and Li's
+    route), instead of stepping from ``t0``.
+
+    The left end is the consistent state of the form at ``t0 - T_pre`` made
+    from an internal state ``x_0 + Zu c`` (only the unstable directions
+    free); the right end has no component along the unstable subspace of
+    the end equilibrium.  Errors are measured against the bounded solution
+    (``Solution.errors()``).
+
+    Returns
+    -------
+    Solution
+        On the extended grid, ``maneuver`` set.
+
+    Raises
+    ------
+    ModelError
+        If ``problem`` is not non-minimum phase (use :func:`servodae.solve`),
+        or ``method``'s integrator is not one of :data:`TABLEAUS`.
+    """
+    from .solving import METHOD_SPECS, time_grid
+
+    if method not in METHOD_SPECS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
+    spec = METHOD_SPECS[method]
+    return time_stepping_on(problem, spec.integrator, spec.form, time_grid(problem.reference, dt), method)
+
+
+def time_stepping_on(problem, integrator, form, t: np.ndarray, method: str | None = None):
+    """:func:`time_stepping` of an integrator (name or instance) on a form
+    (name or formulation) for the grid ``t`` of a solve (extended here):
+    what :func:`servodae.solving._integrate_on` would call for a
+    :class:`StableInverse`."""
+    from .formulations import formulation
+    from .integrators import get_integrator
+    from .reference import exact_reference
+    from .solution import Solution
+    from .solving import METHOD_SPECS
+
+    from .integrators import INTEGRATORS
+
+    if isinstance(integrator, str):
+        key = integrator
+    else:  # an instance: the registry's key of its class (BDF and the block solve have none here)
+        key = next((k for k in TABLEAUS if type(integrator) is INTEGRATORS.get(k)), None)
+    if key not in TABLEAUS:
+        ok = [k for k, v in METHOD_SPECS.items() if v.integrator in TABLEAUS]
+        raise ModelError(
+            f"method {method or key!r} has no boundary-value discretization for the stable inverse of "
+            f"{problem.name!r}; choose one of {', '.join(ok)}, or 'flat'"
+        )
+    ref = exact_reference(problem)
+    if not isinstance(ref, StableInverse):
+        raise ModelError(f"{problem.name!r} is not non-minimum phase: its time stepping starts at t0 (servodae.solve)")
+    out = ref._grid(np.asarray(t, dtype=float))
+    form = formulation(problem, form) if isinstance(form, str) else form
+    spec_integrator = key
+    flat, nq = ref.form, ref.nq
+    m1 = 2 * nq
+    convert = _converter(problem, flat, form)
+    names = form.variable_names
+    missing = [v for v in flat.variable_names[:m1] if v not in names]
+    if missing:
+        raise ModelError(f"{problem.name!r}: the internal states {missing} are not unknowns of the form {form.name!r}")
+    right_cols = np.array([names.index(v) for v in flat.variable_names[:m1]])
+    m3 = form.kernels.module.ND if hasattr(form.kernels.module, "ND") else 2 * form.nq
+    Zu, xe0, R, xe1 = ref._boundary()
+    ta = float(out[0])
+    gam_a = form.jets([ta])
+    z0 = ref.eq.states[0][m1:].copy()
+
+    def start(cvec):
+        x = xe0 + Zu @ cvec
+        z, _ = ref._algebraic(ta, x[:nq], x[nq:], z0, np.zeros(nq), gam_a[0])
+        return convert(np.concatenate([x, z])[None, :], gam_a)[0]
+
+    def left(cvec):
+        y = start(cvec)
+        D = np.empty((m3, cvec.size))
+        for k in range(cvec.size):  # forward differences: c is of the size of the cut-off
+            e = np.zeros(cvec.size)
+            e[k] = 1e-6 * max(1.0, float(np.max(np.abs(xe0))))
+            D[:, k] = (start(cvec + e)[:m3] - y[:m3]) / e[k]
+        return y[:m3], D
+
+    c, W = _tableau(spec_integrator)
+    # Newton from the bounded solution on the grid (the one errors() compares with), linear in each step
+    Yg = convert(ref.solve(out, extend=False)[1], form.jets(out))
+    guess = ((1 - c)[None, :, None] * Yg[:-1, None, :] + c[None, :, None] * Yg[1:, None, :]).reshape(-1, form.n)
+    cvec, Y = collocation(ref, form, c, W, out, left, np.zeros(Zu.shape[1]), right_cols, R, xe1, guess)
+    Yout = np.empty((out.size, form.n))
+    Yout[0] = start(cvec)
+    Yout[1:] = Y[c.size - 1 :: c.size]
+    sol = Solution(out, form.named(Yout, form.jets(out)), problem, form, get_integrator(spec_integrator), None, exact=ref)
+    sol.maneuver = (float(problem.reference.t0), float(problem.reference.tf))
+    return sol
 
 
 def extended_grid(problem, t: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:

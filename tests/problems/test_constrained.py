@@ -223,3 +223,14 @@ def test_from_mechanics_with_loop_closures_gives_the_constrained_form(crank, exa
     assert servodae.verify(sol).max_deviation < 1e-6
     be = servodae.solve(prob, "be-constrained", dt=0.01)
     assert be.errors()["tau"] == pytest.approx(servodae.solve(crank, "be-constrained", dt=0.01).errors()["tau"], rel=1e-8)
+
+
+def test_the_report_case_closed_loops(tmp_path):
+    from servodae.report import beyond
+
+    out = beyond.run_named("slider_crank", str(tmp_path))
+    assert "indices 3, 1" in out["intro"]
+    orders = {row["method"]: row["order"] for row in out["table"]}
+    assert abs(orders["be-constrained"] - 1.0) < 0.05 and abs(orders["radau-constrained"] - 2.0) < 0.1, orders
+    assert out["check"] < 1e-6
+    assert all((tmp_path / fig).exists() for fig, _, _ in out["figures"])

@@ -58,6 +58,7 @@ __all__ = [
     "constrained_exact_form",
     "constrained_assumption",
     "unreduced_form",
+    "extension_rounds",
 ]
 
 
@@ -232,6 +233,15 @@ REDUCTIONS: dict[str, Reduction] = {
         Reduction("dummy", dummy_form, "structure", "index-1 form by structural analysis and dummy derivatives (the exact inverse, any index)"),
     ]
 }
+
+
+def extension_rounds(problem) -> list[DAE]:
+    """Every form of ``problem`` from the unreduced one to index 1, with its
+    true index: :func:`constrained_forms` in redundant coordinates with
+    holonomic constraints, else :func:`servo_forms` of its minimal form."""
+    if isinstance(problem, ConstrainedServoProblem):
+        return constrained_forms(problem)
+    return servo_forms(_servo(problem))
 
 
 def get_reduction(name: str) -> Reduction:

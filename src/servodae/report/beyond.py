@@ -7,6 +7,9 @@ method covers (Sects. 2-4) but its two cranes do not exercise.
   dynamics (Remark 6), REF the index-1 form integrated on fine steps;
 * the double-pendulum crane (hook and load on two ropes): index 7 (only in
   the full report: its kernels take minutes to compile once);
+* closed loops: the slider-crank, a servo problem with holonomic
+  constraints in redundant coordinates (loop closures, the slider position
+  prescribed, the crank torque and the joint forces computed);
 * non-minimum phase: the two-mass chain with its output beyond the second
   mass, whose bounded inverse is non-causal (:mod:`servodae.stable`): the
   controls on the extended grid, and the order of the collocation in its
@@ -68,6 +71,12 @@ def _nmp_chain():
     return nmp_chain()
 
 
+def _slider_crank():
+    from ..models.slider_crank import slider_crank
+
+    return slider_crank()
+
+
 def _double_pendulum():
     from ..models.double_pendulum import double_pendulum_crane
 
@@ -118,6 +127,19 @@ CASES: tuple[Case, ...] = (
         "Three rounds of minimal extension; the controls must also swing the hook so that the load follows its path.",
         full_only=True,
         seconds=25.0,
+    ),
+    Case(
+        "slider_crank",
+        "Closed loops: slider-crank, crank torque with the slider position prescribed (redundant coordinates, index 3)",
+        _slider_crank,
+        ("be-constrained", "radau-constrained"),
+        (0.02, 0.01, 0.005, 0.0025),
+        0.02,
+        "Two loop closures g(q) = 0 in q = (theta, phi, x) with the joint forces lambda1, lambda2: the unreduced form "
+        "has index 3 (the matrix of Assumption 1 with the multipliers is nonsingular) and one minimal extension of the "
+        "loop closures and the servo constraint gives the exact inverse; backward Euler converges with order 1, "
+        "Radau IIA with order 2 in the torque (the index-3 variable).",
+        seconds=3.0,
     ),
     Case(
         "nmp_chain",
@@ -196,7 +218,7 @@ def run_case(case: Case, root: Path) -> dict:
     if flat.nq:  # differential variables of the exact inverse: internal dynamics (Remark 6)
         structure = f"index-1 form (13) with internal dynamics in {', '.join(flat.variable_names[: flat.nq])}"
     else:
-        forms = servodae.reductions.servo_forms(prob.to_minimal())
+        forms = servodae.reductions.extension_rounds(prob)
         structure = f"{len(forms) - 1} rounds of minimal extension, indices {', '.join(str(f.index) for f in forms)}"
     figs = []
     write_csv(root / "csv" / f"beyond_{case.name}_ref.csv", {"t": fine, **{n: ref[n] for n in controls + coords}})

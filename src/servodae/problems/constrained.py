@@ -321,6 +321,30 @@ class ConstrainedServoProblem(ProblemBase):
         return self.q + self.u + self.lam + self.gamma
 
     # -- checks before solving ---------------------------------------------------------
+    def check_feasibility(self) -> None:
+        """Check, before solving, that the problem can follow its reference.
+
+        The reference is as smooth as the exact inverse needs, the
+        generalized Assumption 1 holds at generic points of the constraint
+        manifold (:func:`servodae.reductions.constrained_assumption`: ``G``
+        and ``[G; S]`` of full rank), and the path is reachable
+        (:meth:`_check_reach`).
+
+        Raises
+        ------
+        TrajectorySmoothnessError, AssumptionError, InfeasibleTrajectoryError
+        """
+        from ..formulations import formulation
+        from ..reductions.constrained import constrained_assumption
+
+        self._check_physical()
+        if self.reference is None:
+            raise ModelError(f"problem {self.name!r} has no reference trajectory; set one with with_reference()")
+        order = formulation(self, "flat").gamma_order
+        self.reference.require(order, f"the servo constraints of {self.name!r} (relative degree {order}, used by the exact inverse)")
+        constrained_assumption(self)
+        self._check_reach()
+
     @property
     def _feasible_reference(self):
         """What :func:`servodae.solving.solve` checks once per reference and
@@ -336,15 +360,7 @@ class ConstrainedServoProblem(ProblemBase):
         key = (tuple(self.param_values()), tuple(sorted((s.name, v) for s, v in self.initial_guess.items())))
         seen = self.__dict__.get("_feasible_reference")
         if seen is None or seen[0] is not self.reference or seen[1] != key:
-            from ..formulations import formulation
-            from ..reductions.constrained import constrained_assumption
-
-            if self.reference is None:
-                raise ModelError(f"problem {self.name!r} has no reference trajectory; set one with with_reference()")
-            order = formulation(self, "flat").gamma_order
-            self.reference.require(order, f"the servo constraints of {self.name!r} (relative degree {order}, used by the exact inverse)")
-            constrained_assumption(self)
-            self._check_reach()
+            self.check_feasibility()
             seen = self.__dict__["_feasible_reference"] = (self.reference, key)
         return seen
 

@@ -118,3 +118,10 @@ def test_the_between_grid_ratio_counts_round_off_at_its_level():
     name, ratio = ce.worst_ratio()
     assert name == "F" and ratio == pytest.approx(0.3 / (ROUNDOFF_FLOOR * 500.0))
     assert ControlErrors({"F": 1e-3}, {"F": 0.3}, "cubic", 11, 2000, 10, "cubic", {"F": 500.0}).worst_ratio()[1] == pytest.approx(300.0)
+
+
+def test_the_open_loop_warning_says_why_and_what_a_smaller_step_gives():
+    boom = os.path.join(os.path.dirname(__file__), "..", "examples", "user_crane.py")
+    res = run_here("solve", boom, "--method", "be-redundant", "--dt", "0.01", "--verify")
+    assert res.returncode == 0, res.stderr
+    assert "open loop" in res.stderr and "order 1 in dt" in res.stderr and "10x smaller --dt" in res.stderr

@@ -678,7 +678,7 @@ def cmd_solve(args) -> int:
 
         check = verify(sol)
         deviation = float(check.max_deviation)
-        _warn_deviation(crane, check, args)
+        _warn_deviation(crane, check, args, sol)
     with contextlib.ExitStack() as stack:
         if args.out and not to_stdout:
             tmp = stack.enter_context(atomic_path(args.out))
@@ -772,8 +772,10 @@ def _error_lines(crane, sol, args) -> list[str]:
     return lines
 
 
-def _warn_deviation(crane, check, args) -> None:
-    """Warn when the forward simulation leaves the path by a sizable part of its extent."""
+def _warn_deviation(crane, check, args, sol=None) -> None:
+    """Warn when the forward simulation leaves the path by a sizable part of
+    its extent, saying why: the simulation is open loop, so the controls'
+    own error is integrated twice and grows with the motion it excites."""
     import warnings
 
     import numpy as np
@@ -785,10 +787,20 @@ def _warn_deviation(crane, check, args) -> None:
     if extent > 0 and check.max_deviation > DEVIATION_WARN * extent:
         units = {crane.units.get(n, "") for n in crane.output_names}  # the outputs' one unit, if they share one
         unit_ = f" {units.pop()}" if len(units) == 1 and "" not in units else ""
+        order = int(getattr(getattr(sol, "method", None), "orders", {}).get("index3", 0) or 0)
+        if order >= 1:
+            gain = 10**order
+            why = (
+                f"the simulation is open loop: the controls' error at dt = {args.dt:g} s (order {order} in dt) is integrated "
+                f"twice and the motion it excites (a swing) is not corrected, so the deviation shrinks about {gain}x "
+                f"with a 10x smaller --dt"
+            )
+        else:
+            why = f"the simulation is open loop: the controls' error at dt = {args.dt:g} s is integrated twice and not corrected"
         warnings.warn(
             f"the forward simulation with these controls leaves the path by {check.max_deviation:.3g}{unit_}, "
-            f"{100 * check.max_deviation / extent:.0f}% of the path's extent {extent:.3g}{unit_}: the controls at dt = {args.dt:g} s "
-            "do not drive the load along its path; use a smaller --dt",
+            f"{100 * check.max_deviation / extent:.0f}% of the path's extent {extent:.3g}{unit_}; {why}; use a smaller --dt "
+            "(or a higher-order method) for controls that drive the load along its path",
             stacklevel=2,
         )
 

@@ -41,6 +41,15 @@ def test_forms_index_and_assumption(crank):
     assert [s.name for s in crank.multipliers] == ["lambda1", "lambda2"]
 
 
+@pytest.mark.parametrize("make", [slider_crank, lambda: ConstrainedServoProblem.from_crane(servodae.models.planar())], ids=["slider_crank", "planar"])
+def test_stored_index_is_the_differentiation_index(make):
+    """The index each round states is the one the derivative array finds (servodae.analysis.differentiation_index)."""
+    from servodae.analysis import differentiation_index
+
+    for dae in constrained_forms(make()):
+        assert differentiation_index(dae, max_index=9) == dae.index, dae.name
+
+
 def test_exact_torque_equals_the_inverse_by_reduction_to_the_crank_angle(crank, exact):
     """One degree of freedom: with x(theta) = r cos(theta) + L cos(phi(theta)),
     sin(phi) = r sin(theta) / L, the reduced Lagrangian T = m(theta) theta'^2 / 2

@@ -223,7 +223,7 @@ REDUCTIONS: dict[str, Reduction] = {
             "constrained",
             constrained_index3_form,
             "constrained",
-            "index-3 form of a servo problem with holonomic constraints in redundant coordinates (the round of index 3 of constrained_forms)",
+            "index-3 form of a servo problem with holonomic constraints (constrained_forms)",
             {"be": "be-constrained", **{k: f"{k}-constrained" for k in _BDF}, "radau": "radau-constrained"},
         ),
         Reduction("index5", _index5, "any", "unreduced index-5 form (2a)-(2c)", {"be": "be-index5", "radau": "radau-index5"}),

@@ -68,11 +68,11 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..problems import CraneProblem, ServoProblem
-from ..symbolic import DAE, Equation, derivative, diff_t
+from ..symbolic import DAE, Equation, derivative, diff_t, symbol
 from ..symbolic.jets import base_of, order_of
 from .generic import evaluate, scaled_rank
 
-__all__ = ["Structure", "structure", "offsets", "dummy_form", "dummy_guess", "dummy_inverse", "refusal"]
+__all__ = ["Structure", "structure", "offsets", "dummy_form", "dummy_guess", "dummy_inverse", "dummy_solution", "refusal"]
 
 _NONE = -(10**6)  # sigma of an absent variable (-inf of Pryce's signature)
 
@@ -248,8 +248,20 @@ def _analysed(problem):
         st = structure(problem)
         sigma, c, d, T = offsets(st)
         J = _system_jacobian(st, c, d)
-        rank = max(scaled_rank(evaluate(J, _random_point(st, J, seed))) for seed in (3, 4))
-        if rank < J.rows:
+        # block by block (the system Jacobian is block triangular: its rank
+        # on the whole would mix the scales of the blocks, a rope's
+        # conditioning grows like 10^n at random points)
+        inc = [[j for j in range(J.cols) if J[i, j] != 0] for i in range(J.rows)]
+        try:
+            blocks = _blt(inc)
+        except ModelError:
+            blocks = [(list(range(J.rows)), list(range(J.cols)))]
+        deficit = 0
+        for rows, cols in blocks:
+            B = J.extract(rows, cols)
+            deficit += len(rows) - max(scaled_rank(evaluate(B, _random_point(st, B, seed))) for seed in (3, 4))
+        if deficit:
+            rank = J.rows - deficit
             raise ModelError(
                 f"{problem.name}: Pryce's structural analysis of its equations is singular (system Jacobian of rank {rank} < {J.rows}): "
                 "the structure hides the true index (as minimal coordinates hide a rope's force); use the form 'flat' "
@@ -283,29 +295,27 @@ def dummy_form(problem) -> DAE:
     st, sigma, c, d = _analysed(problem)
     tdep = frozenset(st.variables) | frozenset(st.problem.gamma)
     rows = []
+    memo: dict = {}
     for i, e in enumerate(st.equations):
-        expr = e.expr
-        for k in range(c[i] + 1):
-            if k:
-                expr = diff_t(expr, tdep)
+        for k, expr in enumerate(_derivatives(e.expr, int(c[i]), tdep, memo)):
             rows.append((f"{e.label}" + (f"^({k})" if k else ""), expr, e.row))
-    unknowns = [derivative(v, k) for j, v in enumerate(st.variables) for k in range(d[j] + 1)]
-    blocks = _block_triangular([r[1] for r in rows], unknowns)
+    jets = {derivative(v, k): _dummy(v, k) for j, v in enumerate(st.variables) for k in range(1, d[j] + 1)}
+    unknowns = [_dummy(v, k) for j, v in enumerate(st.variables) for k in range(d[j] + 1)]
+    exprs = [r[1].xreplace(jets) for r in rows]
+    blocks = _block_triangular(exprs, unknowns)
     eqs, z = [], []
     for b, (ri, ci) in enumerate(blocks):
-        eqs += [Equation(f"(dd{b + 1})", rows[i][1], f"{rows[i][0]}[{rows[i][2]}]") for i in ri]
+        eqs += [Equation(f"(dd{b + 1})", exprs[i], f"{rows[i][0]}[{rows[i][2]}]") for i in ri]
         z += [unknowns[j] for j in ci]
-    roles = {}
-    for s in z:
-        role = st.roles.get(s)
-        roles[s] = role if role else ("coordinate" if order_of(s) == 0 else "dummy")
+    dummies = {s: m for m, s in jets.items()}
+    roles = {s: st.roles.get(s) or ("dummy" if s in dummies else "coordinate") for s in z}
     return DAE(
         f"index-1 form by dummy derivatives of a problem of index {int(c.max()) + int(d.min() == 0)} ({len(z)} unknowns, {len(blocks)} blocks)",
         (),
         tuple(z),
         eqs,
         1,
-        {},
+        dummies,
         tuple(sorted({e.label for e in eqs})),
         roles,
         st.problem if isinstance(st.problem, (CraneProblem, ServoProblem)) else problem,
@@ -313,18 +323,61 @@ def dummy_form(problem) -> DAE:
     )
 
 
+def _dummy(v: sp.Symbol, k: int) -> sp.Symbol:
+    """The unknown that stands for ``v^(k)``: ``v`` itself, then minimal
+    extension's names ``v_hat``, ``v_tilde`` (Sect. 3.1), then ``v_hat3``,
+    ... -- never the jet symbol ``v_dot``, which stands for the derivative
+    of the unknown ``v`` (a purely algebraic form has none)."""
+    return v if k == 0 else symbol(v.name + ("_hat" if k == 1 else "_tilde" if k == 2 else f"_hat{k}"))
+
+
+def _derivatives(expr: sp.Expr, order: int, tdep: frozenset, memo: dict) -> list[sp.Expr]:
+    """``[expr, expr', ..., expr^(order)]``, total time derivatives in the jets.
+
+    In SymEngine when it can (:func:`servodae.symbolic.jets.diff_t`'s
+    functions and by-name matching), each derivative from the last without
+    converting back in between, and converted back with one ``memo`` for
+    all equations (the conversion is most of the cost: a rope of 8
+    segments spent 16 of 19 s in it, one equation and order at a time).
+    """
+    from ..symbolic import jets
+
+    se = jets._symengine()
+    if se is None or not jets._se_safe(expr):
+        out = [expr]
+        for _ in range(order):
+            out.append(diff_t(out[-1], tdep))
+        return out
+    by_name = {s.name: s for s in expr.free_symbols}
+    E, out = se.sympify(expr), [expr]
+    for _ in range(order):
+        free = [s for s in E.free_symbols if base_of(by_name[s.name]) in tdep]
+        dE = se.Integer(0)
+        for s in sorted(free, key=str):
+            d = derivative(by_name[s.name], 1)
+            by_name[d.name] = d
+            dE = dE + E.diff(s) * se.Symbol(d.name)
+        E = dE
+        out.append(jets._from_se(E, by_name, memo))
+    return out
+
+
 def _block_triangular(exprs, unknowns) -> list[tuple[list[int], list[int]]]:
     """Rows and columns of the diagonal blocks in solution order: a perfect
     matching (Hopcroft-Karp) and the strong components of the graph
     ``row -> row whose matched unknown it contains`` (Tarjan)."""
+    col = {s: j for j, s in enumerate(unknowns)}
+    if len(unknowns) != len(exprs):
+        raise ModelError(f"dummy derivatives: {len(exprs)} equations for {len(unknowns)} unknowns")
+    return _blt([sorted({col[s] for s in e.free_symbols if s in col}) for e in exprs])
+
+
+def _blt(inc: list[list[int]]) -> list[tuple[list[int], list[int]]]:
+    """:func:`_block_triangular` of a square incidence (``inc[i]``: the columns of row ``i``)."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
-    col = {s: j for j, s in enumerate(unknowns)}
-    n = len(exprs)
-    if len(unknowns) != n:
-        raise ModelError(f"dummy derivatives: {n} equations for {len(unknowns)} unknowns")
-    inc = [sorted({col[s] for s in e.free_symbols if s in col}) for e in exprs]
+    n = len(inc)
     ri = [i for i, cs in enumerate(inc) for _ in cs]
     ci = [j for cs in inc for j in cs]
     A = csr_matrix((np.ones(len(ri)), (ri, ci)), shape=(n, n))
@@ -392,3 +445,14 @@ def dummy_inverse(problem, t) -> dict[str, np.ndarray]:
     out = form.named(Y, gam)
     out["t"] = t
     return out
+
+
+def dummy_solution(problem, dt: float = 0.01):
+    """:func:`dummy_inverse` on the grid of step ``dt`` over the reference's
+    span, as a :class:`~servodae.Solution` (for :func:`servodae.verify`, the
+    CSV writer and the plots)."""
+    from ..solution import Solution
+    from ..solving import time_grid
+
+    t = time_grid(problem.reference, dt)
+    return Solution(t, dummy_inverse(problem, t), problem)

@@ -243,3 +243,33 @@ def test_the_report_case_closed_loops(tmp_path):
     assert abs(orders["be-constrained"] - 1.0) < 0.05 and abs(orders["radau-constrained"] - 2.0) < 0.1, orders
     assert out["check"] < 1e-6
     assert all((tmp_path / fig).exists() for fig, _, _ in out["figures"])
+
+
+def _cli(*args):
+    import contextlib
+    import io
+
+    from servodae.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(list(args))
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_command_line_refuses_a_slider_beyond_the_reach_in_one_line():
+    rc, _, err = _cli("solve", "slider_crank", "--to", "0.45")
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "x = 0.45 m at t = 1 s" in err and "L + r = 0.4 m" in err
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="servodae.analysis.check_feasibility runs the crane form's Assumption 1 (det H_bar, crane_blocks) on every "
+    "problem with multipliers; it must leave a ConstrainedServoProblem to its own check_feasibility()",
+)
+def test_command_line_solves_and_verifies_the_slider_crank():
+    rc, out, err = _cli("solve", "slider_crank", "--dt", "0.01", "--verify")
+    assert rc == 0, err
+    assert "max |NUM - REF| against the flat reference: tau 0.0239 N m" in out
+    assert "deviation: 0.0251 m" in out

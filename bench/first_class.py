@@ -2,16 +2,21 @@
 
     python bench/first_class.py
 
-The shared loops of ``servodae.codegen.loops`` take each model's kernels as
-Numba first-class functions.  This script times one loop calling a small
-residual kernel ``(y, yp, gam, par, r, Jy, Jyp)`` ten million times:
+The measurement behind the kernels' signature (data pointers,
+``servodae.codegen.loader.KERNEL_ARGS``), taken when the time loops were
+Numba functions that took each model's kernels as first-class functions
+(``codegen/loops.py``, removed in issue 21: the loops are ``runtime.c``
+now, which calls the same pointer signature, and a Numba kernel is passed
+to it by the address of its C wrapper, ``llvm_cfunc_wrapper_name``).  This
+script times one Numba loop calling a small residual kernel
+``(y, yp, gam, par, r, Jy, Jyp)`` ten million times:
 
 * inlined: the kernel is a global of the loop's module (what each generated
   module did before: the loops compiled again for every model);
 * first-class, arrays: ``types.FunctionType`` of a signature with seven
   arrays (each a reference-counted struct of seven words);
-* first-class, pointers: the same with data pointers (``loops._ptr``), what
-  servodae uses.
+* first-class, pointers: the same with data pointers (``_ptr``), the
+  signature servodae's kernels have.
 
 The three results are compared (the kernel's output summed) before timing.
 """
@@ -22,12 +27,24 @@ import time
 
 import numpy as np
 from numba import njit, types
+from numba.extending import intrinsic
 
-from servodae.codegen.loops import RESJAC, _ptr
-
+_P = types.CPointer(types.float64)
+RESJAC = types.int64(_P, _P, _P, _P, _P, _P, _P)  # loader.KERNEL_ARGS["_resjac_p"]
 A1, A2 = types.float64[::1], types.float64[:, ::1]
 ARRAYS = types.int64(A1, A1, A1, A1, A1, A2, A2)
 CALLS = 10**7
+
+
+@intrinsic
+def _ptr(typingctx, arr):
+    """The data pointer of an array (no reference counting, no copy)."""
+    sig = types.CPointer(arr.dtype)(arr)
+
+    def codegen(context, builder, sig, args):
+        return context.make_array(sig.args[0])(context, builder, args[0]).data
+
+    return sig, codegen
 
 
 @njit(ARRAYS)

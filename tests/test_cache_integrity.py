@@ -6,7 +6,8 @@ be written is a warning, not a failure (issue 22, item 11).
   numbers.  The seal now holds the file name (the key) too, and a library
   carries its own name and source hash (``servodae_library_id``).
 * A garbage library with a matching checksum was never built again: every
-  run fell back to the Numba kernels, silently.
+  run fell back to the Numba kernels, silently (now they are used, on the
+  C loops, with one warning).
 * A full disk, or a directory that became read-only, under the cache made
   every solve fail with "No space left on device" and no path: the cache
   moves to a private temporary directory with one warning naming it and
@@ -48,7 +49,7 @@ SCRIPT = textwrap.dedent(
         k = compile_dae(dae)
         r, Jy, Jyp = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2))
         k.module._resjac(np.array([0.5, 1.0, 2.0]), np.array([1.0, 2.0]), np.array([0.25]), np.zeros(0), r, Jy, Jyp)
-        print(a, k.module._LOOPS, r.tolist(), Jy[1, 2])
+        print(a, k.module._KERNELS, r.tolist(), Jy[1, 2])
     """
 )
 
@@ -215,7 +216,7 @@ def test_a_full_disk_under_the_cache_falls_back_with_one_warning(fresh, monkeypa
     message = _one_cache_warning(rec, d)
     assert "is full" in message and "No space left on device" in message
     assert k.path.parent != d and k.path.parent == k2.path.parent == late.parent == kernels.cache_dir()
-    assert k.module._LOOPS == "C"  # the library built in the temporary cache too
+    assert k.module._KERNELS == "C"  # the library built in the temporary cache too
     _check_solves(k, 5.0)
     _check_solves(k2, 7.0)
 
@@ -237,7 +238,7 @@ def test_a_full_disk_for_the_library_alone_falls_back_with_one_warning(fresh, mo
         warnings.simplefilter("always")
         k = kernels.compile_dae(_pushed_mass(9.0))
     _one_cache_warning(rec, d)
-    assert k.path.parent == d and k.module._LOOPS == "C"
+    assert k.path.parent == d and k.module._KERNELS == "C"
     _check_solves(k, 9.0)
 
 
@@ -303,17 +304,18 @@ def test_entries_of_an_earlier_servodae_are_made_again_quietly(tmp_path):
 def test_a_library_that_cannot_be_built_is_not_a_silent_fallback(fresh, monkeypatch):
     if kernels.c_compiler() is None:
         pytest.skip("no C compiler")
-    from servodae.codegen import loader
+    from servodae.codegen import loader, runtime
 
     def fails(cc, src, stem):
         raise RuntimeError("k.c:1: error: the compiler is broken")
 
+    runtime.loops()  # the loops are built: the kernels' library alone fails
     monkeypatch.setattr(cbuild, "_compiled", fails)
     monkeypatch.setattr(loader, "C_BUILD_ERROR", None)
     with pytest.warns(cachedir.CacheWarning, match="Numba kernels are used") as rec:
         k = kernels.compile_dae(_pushed_mass(13.0))
     assert len(rec) == 1 and "the compiler is broken" in str(rec[0].message) and str(k.path.with_suffix(".so")) in str(rec[0].message)
-    assert k.module._LOOPS == "Numba"
+    assert k.module._KERNELS == "Numba"
     _check_solves(k, 13.0)
 
 

@@ -38,13 +38,13 @@ SCRIPT = textwrap.dedent(
     r, Jy, Jyp = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2))
     k.module._resjac(np.array([0.5, 1.0, 2.0]), np.array([1.0, 2.0]), np.array([0.25, 0.0]), np.zeros(0), r, Jy, Jyp)
     print(r.tolist())
-    if LOOP:  # the shared loop (its own sealed module and Numba files): two backward Euler steps
+    if LOOP:  # the loops of runtime.c (the machine's runtime_<sha>.so): two backward Euler steps
         Y, info, finfo, st = np.empty((2, 3)), np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros(3, dtype=np.int64)
         gam = np.array([[0.01, 0.0], [0.04, 0.0]])  # x = t^2 at t = 0.1, 0.2
         k.module.bdf_run(np.array([1.0, -1.0]), 0.1, np.array([[0.0, 0.0, 0.0]] * 2), gam, np.zeros(0), 1e-10, 25, Y, info, finfo, st)
         print(info[0], Y[:, 0].round(12).tolist())
-    import sys  # C kernels run by the C loops: Numba is never imported
-    assert ("numba" in sys.modules) == (k.module._LOOPS == "Numba"), (k.module._LOOPS, "numba" in sys.modules)
+    import sys  # with the C kernels Numba is never imported
+    assert ("numba" in sys.modules) == (k.module._KERNELS == "Numba"), (k.module._KERNELS, "numba" in sys.modules)
     """
 )
 #: The residual of the pushed mass at that point: x' - x_dot, x_dot' - u, x - g.
@@ -63,13 +63,13 @@ def _run(cache: Path, loop: bool = True, loops: Path | None = None, backend: str
 
 @pytest.fixture(scope="module")
 def seeded(tmp_path_factory) -> Path:
-    """A cache holding the pushed mass's module, the shared loops and their Numba files."""
+    """A cache holding the pushed mass's module, its Numba files and the loops' library."""
     cache = tmp_path_factory.mktemp("seeded")
     res = _run(cache)
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert "CacheWarning" not in res.stderr
     assert list(cache.glob("k_*.py")) and list((cache / "__pycache__").glob("k_*.nbc"))
-    assert list(cache.glob("loops_*.py")) and list((cache / "__pycache__").glob("loops_*.bdf_run-*.nbc"))
+    assert list(cache.glob("runtime_*.so")) and not list(cache.glob("loops_*"))
     return cache
 
 
@@ -87,8 +87,6 @@ DAMAGE = {
     "edited module": ("k_*.py", lambda p: p.write_text(p.read_text().replace("N = 3", "N = 4")), "SHA-256"),
     "garbled Numba index": ("__pycache__/k_*.nbi", _garble, "Numba cache"),
     "truncated Numba data": ("__pycache__/k_*.nbc", _truncate, "Numba cache"),
-    "edited loops": ("loops_*.py", lambda p: p.write_text(p.read_text().replace("S = 3", "S = 2")), "SHA-256"),
-    "truncated loop data": ("__pycache__/loops_*.nbc", _truncate, "Numba cache"),
 }
 
 
@@ -121,8 +119,7 @@ def seeded_c(tmp_path_factory) -> Path:
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert list(cache.glob("k_*.so")) and list(cache.glob("k_*.so.sha256"))
     assert not list((cache / "__pycache__").glob("k_*.nbc"))  # no Numba kernel compiled
-    assert list(cache.glob("runtime_*.so")) and list(cache.glob("runtime_*.so.sha256"))  # the C loops
-    assert not list((cache / "__pycache__").glob("loops_*.nbc"))  # and no Numba loop
+    assert list(cache.glob("runtime_*.so")) and list(cache.glob("runtime_*.so.sha256"))  # the loops
     return cache
 
 
@@ -155,32 +152,33 @@ def test_the_c_twin_and_the_numba_kernels_agree(seeded_c, seeded):
 
 def test_two_models_share_one_compiled_loop(seeded, tmp_path):
     """The loops are compiled once per cache, not once per model: a second
-    DAE's backward Euler adds its kernels' Numba files and no loop file."""
+    DAE's backward Euler adds its kernels and no loop library."""
     cache = tmp_path / "cache"
     shutil.copytree(seeded, cache)
-    before = {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")}
+    before = {p.name: p.read_bytes() for p in cache.glob("runtime_*")}
     other = SCRIPT.replace('"pushed mass"', '"pushed mass, another model"')
     env = dict(os.environ, SERVODAE_CACHE=str(cache), SERVODAE_LOOPS_CACHE=str(cache), SERVODAE_KERNELS="numba")
     res = subprocess.run([sys.executable, "-c", "LOOP = True\n" + other], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
     assert len(list(cache.glob("k_*.py"))) == 2
-    assert {p.name: p.read_bytes() for p in (cache / "__pycache__").glob("loops_*")} == before
+    assert {p.name: p.read_bytes() for p in cache.glob("runtime_*")} == before
 
 
 def test_a_new_kernel_cache_finds_the_loops_of_the_machine_compiled(seeded, tmp_path):
     """The loops are compiled once per machine: a second, empty kernel cache
-    gets the model's kernels and no loop file, and the loop files stay as
-    they were."""
+    gets the model's kernels and no loop library, and the loop library stays
+    as it was."""
     loops = tmp_path / "loops"
     shutil.copytree(seeded, loops)
-    for f in [*loops.glob("k_*.py"), *(loops / "__pycache__").glob("k_*")]:
+    for f in [*loops.glob("k_*"), *(loops / "__pycache__").glob("k_*")]:
         f.unlink()
-    before = {p.name: p.read_bytes() for p in (loops / "__pycache__").glob("loops_*")}
+    before = {p.name: p.read_bytes() for p in loops.glob("runtime_*")}
+    assert before
     fresh = tmp_path / "fresh"
     res = _run(fresh, loops=loops)
     assert res.returncode == 0 and res.stdout.strip() == STEPPED, res.stderr
-    assert list(fresh.glob("k_*.py")) and not list(fresh.glob("loops_*")) and not list((fresh / "__pycache__").glob("loops_*"))
-    assert {p.name: p.read_bytes() for p in (loops / "__pycache__").glob("loops_*")} == before
+    assert list(fresh.glob("k_*.py")) and not list(fresh.glob("runtime_*"))
+    assert {p.name: p.read_bytes() for p in loops.glob("runtime_*")} == before
 
 
 # -- the cache directory ------------------------------------------------------------------

@@ -22,35 +22,26 @@ FIELDS = dict(what="BDF2 on a test DAE", t=1.25, equation="(t1)[u]", residual=0.
 
 
 def test_every_code_the_loops_write_is_a_status_member():
-    """No number in either loop runtime: the C loops name ``STATUS_<NAME>``
-    (defined from Status when runtime.c is compiled), the Numba loops module
-    constants read from Status; both write the same four failures."""
+    """No number in the loop runtime: the C loops name ``STATUS_<NAME>``
+    (defined from Status when runtime.c is compiled) and write the four
+    failures."""
     c = (CODEGEN / "runtime.c").read_text()
     assert not re.search(r"info\[0\] = \d", c)
     args = re.findall(r"newton_status\(info, finfo, ([^,]+),", c)
     assert len(args) == 6 and not any(re.search(r"\d", a) for a in args), args
     c_codes = set(re.findall(r"\bSTATUS_([A-Z_]+)\b", c))
     assert c_codes <= {s.name for s in Status}
+    assert c_codes - {"SUCCESS"} == {"NEWTON_FAILED", "CONDITION_FAILED", "SINGULAR", "NONFINITE"}
     defines = runtime.source()
     for s in Status:
         assert f"#define STATUS_{s.name} {int(s)}\n" in defines
-
-    from servodae.codegen import loops
-
-    nb = (CODEGEN / "loops.py").read_text()
-    written = set(re.findall(r"\binfo\[0\] = ([A-Z_]+)(?: if err == err else ([A-Z_]+))?", nb))
-    nb_codes = {name for pair in written for name in pair if name}
-    assert not re.search(r"\binfo\[0\] = \d", nb)
-    assert all(getattr(loops, name) == Status[name] for name in nb_codes)
-    assert nb_codes == c_codes - {"SUCCESS"} == {"NEWTON_FAILED", "CONDITION_FAILED", "SINGULAR", "NONFINITE"}
+    assert not (CODEGEN / "loops.py").exists()  # one loop runtime (issue 21, item 3)
 
 
 def test_the_cache_names_carry_the_codes():
-    """Both compiled runtimes are named by the SHA-256 of a text that holds
-    the codes, so a change of Status compiles them again."""
+    """The compiled runtime is named by the SHA-256 of a text that holds
+    the codes, so a change of Status compiles it again."""
     assert runtime.source().startswith("/* generated from servodae.errors.Status */\n" + runtime.status_defines())
-    last = runtime.loops_source().rstrip("\n").splitlines()[-1]
-    assert last == "# status codes (servodae.errors.Status): " + " ".join(f"{s.name}={int(s)}" for s in Status)
 
 
 def test_every_status_has_a_message():

@@ -67,14 +67,15 @@ def cache_dir() -> Path:
 
 
 def loops_dir() -> Path:
-    """Where the shared time loops (:mod:`servodae.codegen.loops`) are
-    compiled: once per machine, whatever ``SERVODAE_CACHE`` says.
+    """Where the compiled time loops (``runtime_<sha>.so``,
+    :mod:`servodae.codegen.runtime`) are built: once per machine, whatever
+    ``SERVODAE_CACHE`` says.
 
     ``$SERVODAE_LOOPS_CACHE``, or ``~/.cache/servodae/loops``.  The loops do
     not depend on any model, so a new kernel cache (a new project, a test's
-    temporary cache) finds them compiled; a model's kernels alone are compiled
-    for it (about 1.3 s a loop saved, ``bench/README.md``).  When that
-    directory cannot be written, the loops go into :func:`cache_dir`.
+    temporary cache) finds them compiled; a model's kernels alone are
+    compiled for it.  When that directory cannot be written, the loops go
+    into :func:`cache_dir`.
     """
     configured = os.environ.get("SERVODAE_LOOPS_CACHE")
     wanted = Path(configured) if configured else Path.home() / ".cache" / "servodae" / "loops"

@@ -78,7 +78,7 @@ def test_a_kernel_of_sums_longer_than_python_compiles_and_matches_sympy(tmp_path
         y, yp, gam, par = np.array([xv, xd, uv]), np.array([xd, uv]), np.array([gv]), np.array([pv])
         r, Jy, Jyp = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2))
         k.module._resjac(y, yp, gam, par, r, Jy, Jyp)  # the C twin (or Numba without a compiler)
-        assert r[2] == pytest.approx(want, abs=TERMS * 1e-15), k.module._LOOPS
+        assert r[2] == pytest.approx(want, abs=TERMS * 1e-15), k.module._KERNELS
         assert Jy[2].tolist() == [1.0, 0.0, 0.0]
         r1, J1, J1p = np.zeros(3), np.zeros(9), np.zeros(6)
         plain["_resjac_p"](y, yp, gam, par, r1, J1, J1p)

@@ -63,10 +63,13 @@ def test_parameter_sweep_is_solve_bit_for_bit(rotary):
         sol = servodae.solve(rotary.with_params(m=par["m"], J_b=par["J_b"]), "be-redundant", dt=0.5)
         for n in res.values:
             np.testing.assert_array_equal(res.values[n][k], sol[n])
-    from servodae.codegen.kernels import loop
+    import ctypes
 
-    # threads run in parallel: the shared compiled loops release the GIL
-    assert all(loop(n).targetoptions.get("nogil") for n in ("bdf_run", "radau_run", "block_run", "pointwise_run"))
+    from servodae.codegen import runtime
+
+    # threads run in parallel: the loops of runtime.c are called through ctypes.CDLL, which releases the GIL
+    # for the call (not ctypes.PyDLL; measured in tests/test_runtime.py::test_the_loops_release_the_gil)
+    assert type(runtime.loops()) is ctypes.CDLL
     one = sweep(rotary, "be-redundant", 0.5, params={"m": [80.0, 170.0], "J_b": [300.0, 600.0]}, workers=1)
     for n in res.values:  # threads and chunks do not change a number
         np.testing.assert_array_equal(res.values[n], one.values[n])

@@ -1,5 +1,5 @@
 """servodae.codegen: generated kernels (:mod:`.kernels`), their loading
-(:mod:`.loader`) and the compiled loops (:mod:`.runtime`, :mod:`.loops`).
+(:mod:`.loader`) and the compiled loops (:mod:`.runtime`, ``runtime.c``).
 
 The submodules are imported on first use (``servodae.codegen.kernels``
 after ``import servodae`` as before), so that loading cached kernels does

@@ -1,5 +1,5 @@
-"""Building and loading C shared libraries for the disk cache: the kernels'
-C twins (:mod:`.kernels`) and the compiled loops (:mod:`.runtime`).
+"""Building and loading C shared libraries for the disk cache: the compiled
+loops (:mod:`.runtime`) and the kernels' C twins (:mod:`.kernels`).
 
 No SymPy and no Numba here: a process that finds everything compiled loads
 libraries with ``ctypes`` and pays for neither.
@@ -18,9 +18,10 @@ import warnings
 from pathlib import Path
 
 from ..cachedir import CacheWarning, write_entry
+from ..errors import ServoDAEError
 from ..io import atomic_path, write_text
 
-__all__ = ["c_compiler", "compile_c", "load_library", "C_OPT_LIMIT"]
+__all__ = ["CompilerError", "c_compiler", "no_compiler", "compile_c", "load_library", "C_OPT_LIMIT"]
 
 #: One compiler run at a time (the threads of a sweep import kernels together).
 CC_LOCK = threading.Lock()
@@ -52,17 +53,25 @@ C_OPT_LIMIT = 200_000
 
 #: ``-ffp-contract=off``: no fused multiply-adds (gcc contracts by default on
 #: targets that have them, e.g. aarch64; LLVM, under Numba, does not), so
-#: that the C twins compute what the Numba functions compute, bit for bit.
+#: that the C kernels compute what the Numba kernels compute, bit for bit.
 C_FLAGS = ("-fPIC", "-shared", "-ffp-contract=off")
 
 
+class CompilerError(ServoDAEError, RuntimeError):
+    """No C compiler for the time loops (:mod:`.runtime`), or they do not
+    build: the message names the fix."""
+
+
 def c_compiler() -> str | None:
-    """The C compiler for the kernels' C twins and the loops: ``$CC`` or
-    ``cc``, if it is on the path and ``SERVODAE_KERNELS`` is not ``numba``;
-    else ``None``."""
-    if os.environ.get("SERVODAE_KERNELS", "").strip().lower() == "numba":
-        return None
+    """The C compiler for the loops and the kernels' C twins: ``$CC`` or
+    ``cc``, if it is on the path; else ``None`` (:func:`no_compiler` says why)."""
     return shutil.which(os.environ.get("CC") or "cc")
+
+
+def no_compiler() -> str:
+    """Why :func:`c_compiler` found none, in the words of an error message."""
+    cc = os.environ.get("CC")
+    return f"CC={cc} is not a program on the path" if cc else "no C compiler was found (cc is not on the path and CC is not set)"
 
 
 def compile_c(cc: str, src: str, lib: Path, sums: Path) -> str | None:
@@ -139,7 +148,7 @@ def load_library(src: str, lib: Path, what: str, stacklevel: int = 4):
 
     cc = c_compiler()
     if cc is None:
-        return None, "no C compiler (or SERVODAE_KERNELS=numba)"
+        return None, no_compiler()
     ident = _identity(src, lib)
     full = src + f'\n__attribute__((used)) const char servodae_library_id[] = "{ident}";\n'
     with CC_LOCK:

@@ -2,47 +2,47 @@
 
 Backend choice (measured, see ``bench/README.md``): generated C for the
 kernels, compiled by the system's C compiler into a shared library, with
-Numba functions of the same code as the fallback; the time loops in C
-(:mod:`.runtime`) with the C kernels, in Numba (:mod:`.loops`) with the
-Numba kernels.  The generated module holds the residual and its two Jacobians, the
-BDF Newton system and the admissibility conditions and outputs, with common
-subexpressions eliminated once (in SymEngine, or SymPy when SymEngine cannot
-print the expressions: :mod:`.algebra`), as Numba functions on data
-pointers and as their C twin (``C_SOURCE``, built into ``k_<key>.so``
-beside the module).  With the C twin an empty cache costs a compiler run
-per model (0.05-0.2 s for a crane's form) instead of Numba's typing and
-lowering (about 1 s a function, 20 s for the double pendulum's exact
-form), a cached one a ``dlopen`` instead of a Numba cache load per
-function, and the results are the same bit for bit on the rotary crane's
-``servodae solve`` (both IEEE, no fast-math, the same expressions in the
-same order).  The time loops are not in it: they live in one library
-(``runtime.c``, :mod:`.runtime`) and its Numba twin (:mod:`.loops`), each
-compiled once per machine, and take a model's kernels as function pointers
-(Numba's as first-class functions of the same type); with the C kernels and
-the C loops a process never imports Numba, the module's Numba functions
-being deferred (:mod:`.lazyjit`)
-(:func:`generic_loops`, :func:`loop`; each generated module gets
-``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run`` and
+Numba functions of the same code as the second backend
+(:func:`~servodae.codegen.loader.kernel_backend`); the time loops are the
+one C runtime of :mod:`.runtime` for both.  The generated module holds the
+residual and its two Jacobians, the BDF Newton system and the admissibility
+conditions and outputs, with common subexpressions eliminated once (in
+SymEngine, or SymPy when SymEngine cannot print the expressions:
+:mod:`.algebra`), as Numba functions on data pointers and as their C twin
+(``C_SOURCE``, built into ``k_<key>.so`` beside the module).  With the C
+twin an empty cache costs a compiler run per model (0.05-0.2 s for a
+crane's form) instead of Numba's typing and lowering (about 1 s a function,
+20 s for the double pendulum's exact form), a cached one a ``dlopen``
+instead of a Numba cache load per function, and the results are the same
+bit for bit (both IEEE, no fast-math, the same expressions in the same
+order; ``tests/test_runtime.py`` on every catalogue model).  The
+time loops are not in it: they live in one library (``runtime.c``,
+:mod:`.runtime`), compiled once per machine, and take a model's kernels as
+function pointers (the C twin's functions, or the C wrappers of the Numba
+functions); with the C kernels a process never imports Numba, the module's
+Numba functions being deferred (:mod:`.lazyjit`).  Each generated module
+gets ``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run`` and
 ``adm_values_run`` with its kernels bound, and ``_resjac``, ``_outputs``,
-``_adm_values``, ``_adm`` on arrays for Python callers).
+``_adm_values``, ``_adm`` on arrays for Python callers
+(:func:`~servodae.codegen.loader._attach_loops`).
 
 Why this design, by measurement (2 shared cores, ``bench/README.md``):
 
 * Before, the loops' source was appended to every generated module so that
   Numba inlined the kernels; it then compiled the loops again for every
   model and form, about 1.3 s each.  Shared, they are compiled once.
-* Through a first-class function, array arguments cost 23 ns a call (seven
-  arrays); data pointers 2.6 ns (``bench/first_class.py``).  Assembling the Newton matrix in the shared
-  loop, where the sizes are not compile-time constants, made the rotary
-  crane's step 17 % slower; generated per model (:func:`_newton_targets`)
-  the step costs 0.93 to 1.04 times what it cost with the inlined loops,
-  and the flat block solve, whose blocks no longer bloat the loop, 0.71 to
-  0.84 times.
+* Through a function pointer, array arguments cost 23 ns a call (seven
+  Numba arrays); data pointers 2.6 ns (``bench/first_class.py``).
+  Assembling the Newton matrix in the shared loop, where the sizes are not
+  compile-time constants, made the rotary crane's step 17 % slower;
+  generated per model (:func:`_newton_targets`) the step costs 0.93 to 1.04
+  times what it cost with the inlined loops, and the flat block solve,
+  whose blocks no longer bloat the loop, 0.71 to 0.84 times.
 * Against CasADi's JIT the same Newton iteration was as fast or faster per
   step (the kernels are a few hundred flops and the hand-written
-  elimination avoids LAPACK call overhead).  Loops in C would have to be
-  written by hand; the kernels in C are generated, and the compiler round
-  trip per model is cheaper than Numba's compilation of the same code.
+  elimination avoids LAPACK call overhead).  The kernels in C are
+  generated, and the compiler round trip per model is cheaper than Numba's
+  compilation of the same code.
 
 Layout of a step's unknowns ``y = (q, q_dot, z)`` with ``ND = 2 len(q)``
 differential components, derivatives ``yp = (q', q_dot')``, the reference
@@ -67,8 +67,8 @@ again, as are unreadable Numba cache files (``__pycache__/*.nbi``,
 ``*.nbc``) of a module and a shared library that does not match the
 SHA-256 kept beside it (``k_<key>.so.sha256``), does not carry its own
 name and source hash (``servodae_library_id``) or does not load; the same
-holds for the sealed copy of the loops (``loops_<sha>.py``) and its Numba
-files; each repair is announced by one :class:`CacheWarning`.  A cache
+holds for the loops' library (``runtime_<sha>.so``); each repair is
+announced by one :class:`CacheWarning`.  A cache
 directory that cannot be written, at the start or when an entry is written
 (a full disk), is replaced by a private temporary one, with a warning that
 names it and says what to set (:func:`servodae.cachedir.write_entry`).
@@ -83,7 +83,7 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (CacheWarning: re-exported)
+from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (CacheWarning, loops_dir: re-exported)
 from ..cachedir import sealed as _sealed, write_entry
 from .cbuild import C_OPT_LIMIT, c_compiler  # noqa: F401 (re-exported)
 from .loader import (  # noqa: F401 (re-exported: the loading half of this module)
@@ -93,12 +93,10 @@ from .loader import (  # noqa: F401 (re-exported: the loading half of this modul
     _check_entry,
     _check_numba_files,
     _exec_module,
-    _first_class,
     _import,
     _numba_files,
-    generic_loops,
+    kernel_backend,
     load_kernels,
-    loop,
 )
 from ..io import write_text
 from ..symbolic import DAE
@@ -146,11 +144,12 @@ def _function(
 # a function), gcc -O2 compiles the same code in a fraction of that, and a
 # shared library loads in a millisecond where each Numba function loads
 # from its cache in 3-5 ms; a step costs 2-5 % more (200,000 rotary steps:
-# 133-136 ms against 130 ms).  The kernels keep the signatures of
-# :mod:`.loops` (data pointers), so the compiled loops call a C function
-# through the same first-class function type.  Without a C compiler (or
-# with SERVODAE_KERNELS=numba) the Numba functions of the same module are
-# used; both are generated from one elimination of common subexpressions.
+# 133-136 ms against 130 ms).  The C and Numba kernels have the same
+# signatures (data pointers, loader.KERNEL_ARGS), so the loops of runtime.c
+# call either through the same function pointer type.  With
+# SERVODAE_KERNELS=numba, a C twin that does not build or an expression
+# without a C form, the Numba functions of the same module are used; both
+# are generated from one elimination of common subexpressions.
 _C_TYPES = {"c0": "double", "k": "int64_t"}
 
 
@@ -235,7 +234,7 @@ def _kernel_source(dae: DAE, outputs, conditions, c: list | None) -> str:
     loc = alg.local(subs)
 
     targets = [(f"r[{i}]", loc(e)) for i, e in enumerate(F)]
-    # the kernels take data pointers (see loops.py): row-major flat indices
+    # the kernels take data pointers (loader.KERNEL_ARGS): row-major flat indices
     targets += [(f"Jy[{i * len(y) + j}]", loc(e)) for i, row in enumerate(Jy) for j, e in enumerate(row) if e != 0]
     targets += [(f"Jyp[{i * 2 * nq + j}]", loc(e)) for i, row in enumerate(Jyp) for j, e in enumerate(row) if e != 0]
     # Jyp is stored with ND = 2 nq columns (q', q_dot'), the same as yp.
@@ -442,8 +441,8 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
     """Generate (or load from the disk cache) the compiled kernels of ``dae``.
 
     The cache key hashes the printed equations, variable order, outputs,
-    conditions and the loop template, so a changed model never picks up
-    stale code.
+    conditions and the generator's source, so a changed model never picks
+    up stale code.
     """
     cond_exprs = [e for _, e in conditions]
     key_src = "\n".join(
@@ -456,7 +455,6 @@ def compile_dae(dae: DAE, outputs: Sequence[tuple[str, sp.Expr]] = (), condition
             repr([_srepr(e) for e in cond_exprs]),
             repr([s.name for s in dae.input_symbols]),
             repr([s.name for s in dae.param_symbols]),
-            (Path(__file__).parent / "loops.py").read_text(),
             (Path(__file__).parent / "algebra.py").read_text(),
             Path(__file__).read_text(),
         ]

@@ -1,8 +1,8 @@
 """Numba's ``njit`` for the generated kernel modules, applied on first use.
 
 A generated module (:mod:`.kernels`) holds its kernels twice: as Numba
-functions and as their C twin.  With the C twin and the C loops
-(:mod:`.runtime`) the Numba functions are never called, and importing Numba
+functions and as their C twin.  With the C twin (the loops are always C,
+:mod:`.runtime`) the Numba functions are never called, and importing Numba
 for them cost 0.15-0.3 s of a cached ``servodae solve`` (its import alone;
 ``bench/startup.py``).  ``njit(**options)`` here returns a placeholder that
 keeps the function and the options; the first attribute access or call of

@@ -2,18 +2,26 @@
 
 The part of :mod:`.kernels` that a process needs when everything is
 compiled: import a sealed kernel module ``k_<key>.py`` from the cache, load
-its C twin ``k_<key>.so``, and give it the loops (the C loops of
-:mod:`.runtime`, or the Numba loops of :mod:`.loops`).  No SymPy here (and
-no Numba unless the Numba kernels or loops are used), so that a solve whose
-derivations are cached pays for neither (:mod:`servodae.plan`).
+its C twin ``k_<key>.so``, and bind the loops of ``runtime.c``
+(:mod:`.runtime`, the one loop runtime) to its kernels by address.  No
+SymPy here, and no Numba unless the Numba kernels are used, so that a solve
+whose derivations are cached pays for neither (:mod:`servodae.plan`).
+
+Two kernel backends, both feeding the same C loops through C-callable
+addresses: the generated C twin (the default), and the module's Numba
+functions through the C wrapper Numba compiles for each of them
+(``fndesc.llvm_cfunc_wrapper_name``), used with ``SERVODAE_KERNELS=numba``,
+when the C twin does not build, or when an expression has no C form.  Both
+give the same numbers (``tests/test_runtime.py``, every catalogue
+model).
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
-import hashlib
 import importlib.util
+import os
 import pickle
 import sys
 import threading
@@ -24,15 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cachedir import CacheWarning, cache_dir, loops_dir  # noqa: F401 (cache_dir: for callers)
-from ..cachedir import STALE, write_entry
-from ..cachedir import damage as _damage, sealed as _sealed
-from ..io import write_text
+from ..cachedir import CacheWarning, cache_dir  # noqa: F401 (cache_dir: for callers)
+from ..cachedir import STALE
+from ..cachedir import damage as _damage
+from . import runtime
 from .cbuild import c_compiler, load_library
 from .lazyjit import Deferred
 from .runtime import ptr as _ptr
 
-__all__ = ["Kernels", "load_kernels", "generic_loops", "loop"]
+__all__ = ["Kernels", "load_kernels", "kernel_backend"]
 
 
 def _numba_files(path: Path) -> list[Path]:
@@ -161,36 +169,6 @@ def _import(key: str, path: Path, output_names, condition_names) -> Kernels:
     return k
 
 
-# -- the shared loops ------------------------------------------------------------------------
-_TEMPLATE = Path(__file__).with_name("loops.py")
-#: The imported loop module per cache directory, and its compiled loops by name.
-_GENERIC: dict[Path, object] = {}
-_COMPILED: dict[tuple[Path, str], object] = {}
-#: Threads of a sweep import and bind the loops at the same time.
-_LOOP_LOCK = threading.RLock()
-
-
-def generic_loops():
-    """The module of the shared loops (:mod:`servodae.codegen.loops`),
-    imported from its sealed copy ``loops_<sha>.py`` in
-    :func:`~servodae.cachedir.loops_dir` (written when missing or damaged),
-    so that Numba compiles and caches the loops once per machine."""
-    d = loops_dir()
-    with _LOOP_LOCK:
-        if d not in _GENERIC:
-            _GENERIC[d] = _import_loops(d)
-    return _GENERIC[d]
-
-
-def _import_loops(d: Path):
-    text = _TEMPLATE.read_text()
-    tag = hashlib.sha256(text.encode()).hexdigest()[:16]
-    path = d / f"loops_{tag}.py"
-    if not (path.exists() and _check_entry(path)):
-        path = write_entry(path, lambda p: write_text(p, _sealed(text, p.name)))
-    return _exec_module(f"servodae_loops_{tag}", path)
-
-
 #: Directories where Numba could not write its cache files (warned once each).
 _NUMBA_UNWRITABLE: set = set()
 
@@ -215,35 +193,27 @@ def _numba_compile(disp, sig, path: Path) -> None:
         disp.compile(sig)  # the overload compiled before the failed save
 
 
-def loop(name: str):
-    """The shared loop ``name``, compiled (or loaded from the cache) for its
-    one signature on first use; further compilation is disabled, so that no
-    argument can make Numba specialise it again."""
-    mod = generic_loops()
-    k = (Path(mod.__file__), name)
-    with _LOOP_LOCK:
-        if k not in _COMPILED:
-            disp = getattr(mod, name)
-            _numba_compile(disp, mod.SIGNATURES[name], Path(mod.__file__))
-            disp.disable_compile()
-            _COMPILED[k] = disp
-    return _COMPILED[k]
-
-
 #: Why the last C twin could not be built (``None``: it was, or none was asked for).
 C_BUILD_ERROR: str | None = None
+
+
+def kernel_backend() -> str:
+    """The kernels wanted: ``"numba"`` with ``SERVODAE_KERNELS=numba``,
+    else ``"c"`` (the C twin; the Numba functions when it cannot be had)."""
+    return "numba" if os.environ.get("SERVODAE_KERNELS", "").strip().lower() == "numba" else "c"
 
 
 def _c_library(mod, path: Path):
     """The shared library of ``mod``'s C twin (``k_<key>.so`` beside the
     module, built when missing or damaged), loaded; ``None`` (the Numba
-    kernels are used) without a C twin or a compiler, or when the build
-    fails.  The library's SHA-256 is kept in ``k_<key>.so.sha256``, written
-    before it is moved into place: a library that does not match is built
-    again, with a :class:`CacheWarning` (:func:`.cbuild.load_library`)."""
+    kernels are used) without a C twin, with ``SERVODAE_KERNELS=numba``, or
+    when the build fails.  The library's SHA-256 is kept in
+    ``k_<key>.so.sha256``, written before it is moved into place: a library
+    that does not match is built again, with a :class:`CacheWarning`
+    (:func:`.cbuild.load_library`)."""
     global C_BUILD_ERROR
     src = getattr(mod, "C_SOURCE", None)
-    if src is None or c_compiler() is None:
+    if src is None or kernel_backend() == "numba" or c_compiler() is None:
         return None
     lib, error = load_library(src, path.with_suffix(".so"), "kernel library", stacklevel=5)
     if error is not None:
@@ -262,39 +232,40 @@ def _f1(a):
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
-def _first_class(mod, name: str, sig):
-    """The kernel ``mod.<name>`` as a first-class function value for the
-    loops: compiled (or loaded from the cache) for ``sig`` once, then passed
-    by its address (Numba's wrapper address protocol).  Passing the
-    dispatcher itself makes Numba resolve the conversion and look the
-    address up again on every call: 80 us a call."""
-    cache = mod.__dict__.setdefault("_FIRST_CLASS", {})
-    if name not in cache:
-        from numba.core.types import WrapperAddressProtocol
+#: The kernels of a generated module (:mod:`.kernels`) and their arguments,
+#: each returning an int64: ``P`` the data pointer of a float64 array,
+#: ``F`` a float64, ``I`` an int64 (the function pointer types of ``runtime.c``).
+KERNEL_ARGS = {
+    "_resjac_p": "PPPPPPP",  # (y, yp, gam, par, r, Jy, Jyp)
+    "_newton_p": "PPPPFPPP",  # (y, yp, gam, par, c0, r, A, d)
+    "_adm_p": "PPPP",  # (y, gam, par, v)
+    "_adm_values_p": "PPPP",
+    "_outputs_p": "PPPP",  # (y, gam, par, o)
+    "_blk_p": "IPPPPP",  # (k, y, gam, par, r, J)
+}
+_CTYPES = {"P": ctypes.c_void_p, "F": ctypes.c_double, "I": ctypes.c_int64}
+#: ctypes function types of the kernels, for the calls from Python.
+_PROTOTYPES = {k: ctypes.CFUNCTYPE(ctypes.c_int64, *(_CTYPES[c] for c in v)) for k, v in KERNEL_ARGS.items()}
+#: Threads of a sweep bind the kernels of one module at the same time.
+_BIND_LOCK = threading.RLock()
 
-        clib = getattr(mod, "_CLIB", None)
-        if clib is not None:  # the C twin: the same signature, compiled by the C compiler
-            import ctypes
 
-            disp = clib  # the library stays loaded with it
-            addr = ctypes.cast(getattr(clib, name), ctypes.c_void_p).value
-        else:
-            disp = getattr(mod, name)
-            _numba_compile(disp, sig, Path(mod.__file__))
-            cres = disp.overloads[sig.args]
-            addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+def _kernel_address(mod, name: str) -> int:
+    """The address of the C-callable kernel ``mod.<name>``: the C twin's
+    function, or the C wrapper of the Numba function (compiled, or loaded
+    from Numba's cache, for its one signature, then kept alive by the
+    module's dispatcher)."""
+    clib = getattr(mod, "_CLIB", None)
+    if clib is not None:
+        return ctypes.cast(getattr(clib, name), ctypes.c_void_p).value
+    from numba import types
 
-        class FirstClass(WrapperAddressProtocol):
-            kernel = disp  # the compiled library stays alive with it
-
-            def __wrapper_address__(self):
-                return addr
-
-            def signature(self):
-                return sig
-
-        cache[name] = FirstClass()
-    return cache[name]
+    t = {"P": types.CPointer(types.float64), "F": types.float64, "I": types.int64}
+    sig = types.int64(*(t[c] for c in KERNEL_ARGS[name]))
+    _numba_compile(getattr(mod, name), sig, Path(mod.__file__))
+    disp = getattr(mod, name)  # the dispatcher (no longer the deferred placeholder)
+    cres = disp.overloads[sig.args]
+    return cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
 
 
 def _out(a, dtype, ndim: int, what: str):
@@ -308,8 +279,7 @@ def _out(a, dtype, ndim: int, what: str):
 def _sized(a, size: int, what: str, exact: bool = False):
     """``a`` as float64 C-contiguous if it has at least (``exact``: just)
     ``size`` entries per row: the kernels read and write fixed offsets of
-    raw pointers, and the loops take the number of unknowns from ``hist``
-    and ``y0``."""
+    raw pointers."""
     a = _f1(a)
     have = a.shape[-1] if a.ndim else 1
     if have < size or (exact and have != size):
@@ -320,124 +290,75 @@ def _sized(a, size: int, what: str, exact: bool = False):
 _F8, _I8 = np.dtype(np.float64), np.dtype(np.int64)
 
 
-class _NumbaLoops:
-    """The Numba loops of :mod:`.loops` with a module's kernels as
-    first-class functions, bound on first use (the compiled entry point and
-    the kernels' addresses: through the dispatcher, typing the first-class
-    arguments alone took 20 us a call).  Arguments already checked."""
-
-    name = "Numba"
-    _KINDS = {"_resjac_p": "RESJAC", "_newton_p": "NEWTON", "_blk_p": "BLOCK"}
-
-    def __init__(self, mod, hpow):
-        self.mod, self.hpow = mod, hpow
-        self.nd, self.ncond = int(mod.ND), int(mod.NCOND)
-        self._bound: dict = {}
-
-    def _bind(self, name, *kernels):
-        if name not in self._bound:
-            sigs = generic_loops().SIGNATURES
-            generic = name if name in sigs else "call_pointwise" if name.startswith("call_") else "pointwise_run"
-            entry = loop(generic).overloads[sigs[generic].args].entry_point
-            self._bound[name] = entry, [_first_class(self.mod, k, getattr(generic_loops(), self._KINDS.get(k, "POINTWISE"))) for k in kernels]
-        return self._bound[name]
-
-    def bdf(self, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
-        run, (nw, adm) = self._bind("bdf_run", "_newton_p", "_adm_p")
-        run(nw, adm, self.hpow, self.nd, self.ncond, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats)
-
-    def radau(self, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
-        run, (rj, adm) = self._bind("radau_run", "_resjac_p", "_adm_p")
-        run(rj, adm, self.hpow, self.nd, self.ncond, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats)
-
-    def block(self, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
-        run, (blk, adm) = self._bind("block_run", "_blk_p", "_adm_p")
-        m = self.mod
-        run(blk, adm, self.ncond, int(m.NBLK), int(m.BLK_SIZE), m.BLK_ROWS, m.BLK_COLS, m.BLK_LINEAR, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats)
-
-    def pointwise_run(self, kernel, Y, gam, par, O):
-        run, (k,) = self._bind(kernel[:-2] + "_run", kernel)
-        run(k, Y, gam, par, O)
-
-    def resjac(self, y, yp, gam, par, r, Jy, Jyp):
-        call, (rj,) = self._bind("call_resjac", "_resjac_p")
-        return call(rj, y, yp, gam, par, r, Jy, Jyp)
-
-    def point(self, kernel, y, gam, par, out):
-        call, (k,) = self._bind("call" + kernel[:-2], kernel)
-        return call(k, y, gam, par, out)
-
-
-class _CLoops:
-    """The C loops of ``runtime.c`` (:mod:`.runtime`) with a module's C
-    kernels by address: no Numba in the process.  Arguments already checked."""
-
-    name = "C"
+class _Loops:
+    """The loops of ``runtime.c`` (:mod:`.runtime`) with one module's
+    kernels by address (:func:`_kernel_address`, looked up on first use: a
+    Numba kernel is compiled only when a loop needs it).  Arguments already
+    checked."""
 
     def __init__(self, mod, hpow, lib):
-        from . import runtime
-
         self.mod, self.hpow, self.lib, self.check = mod, hpow, lib, runtime.check
         self.n, self.nd, self.ncond = int(mod.N), int(mod.ND), int(mod.NCOND)
-        clib = mod._CLIB
-        self.fn = {k: getattr(clib, k) for k in ("_newton_p", "_resjac_p", "_adm_p", "_adm_values_p", "_outputs_p", "_blk_p")}
-        for f in self.fn.values():
-            f.restype = ctypes.c_int64
-        self.addr = {k: ctypes.cast(f, ctypes.c_void_p).value for k, f in self.fn.items()}
         self.tables = tuple(np.ascontiguousarray(getattr(mod, k), dtype=t) for k, t in (("BLK_ROWS", np.int64), ("BLK_COLS", np.int64), ("BLK_LINEAR", np.uint8)))
+        self.addr: dict[str, int] = {}
+        self.fn: dict[str, object] = {}
+
+    def a(self, name: str) -> int:
+        if name not in self.addr:
+            with _BIND_LOCK:
+                if name not in self.addr:
+                    self.addr[name] = _kernel_address(self.mod, name)
+        return self.addr[name]
+
+    def call(self, name: str, *arrays) -> int:
+        """One kernel call from Python (ctypes, the GIL released)."""
+        if name not in self.fn:
+            self.fn[name] = _PROTOTYPES[name](self.a(name))
+        return int(self.fn[name](*[_ptr(x) for x in arrays]))
 
     def bdf(self, alpha, h, hist, gam, par, tol, maxit, Y, info, finfo, stats):
-        a, P = self.addr, _ptr
-        rc = self.lib.bdf_run(a["_newton_p"], a["_adm_p"], P(self.hpow), self.nd, self.ncond, P(alpha), alpha.size, h, P(hist), hist.shape[0], self.n,
+        a, P = self.a, _ptr
+        rc = self.lib.bdf_run(a("_newton_p"), a("_adm_p"), P(self.hpow), self.nd, self.ncond, P(alpha), alpha.size, h, P(hist), hist.shape[0], self.n,
                               P(gam), gam.shape[1], P(par), tol, maxit, P(Y), Y.shape[0], P(info), P(finfo), P(stats))
         self.check(rc, "bdf_run")
 
     def radau(self, h, y0, gam, par, W, cc, tol, maxit, Y, info, finfo, stats):
-        a, P = self.addr, _ptr
-        rc = self.lib.radau_run(a["_resjac_p"], a["_adm_p"], P(self.hpow), self.nd, self.ncond, h, P(y0), self.n, P(gam), gam.shape[1], P(par), P(W), P(cc),
+        a, P = self.a, _ptr
+        rc = self.lib.radau_run(a("_resjac_p"), a("_adm_p"), P(self.hpow), self.nd, self.ncond, h, P(y0), self.n, P(gam), gam.shape[1], P(par), P(W), P(cc),
                                 tol, maxit, P(Y), Y.shape[0], P(info), P(finfo), P(stats))
         self.check(rc, "radau_run")
 
     def block(self, ts, gam, par, y0, tol, maxit, Y, info, finfo, stats):
-        a, P, (rows, cols, lin) = self.addr, _ptr, self.tables
-        rc = self.lib.block_run(a["_blk_p"], a["_adm_p"], self.ncond, int(self.mod.NBLK), int(self.mod.BLK_SIZE), P(rows), P(cols), P(lin), P(ts), P(gam), gam.shape[1],
+        a, P, (rows, cols, lin) = self.a, _ptr, self.tables
+        rc = self.lib.block_run(a("_blk_p"), a("_adm_p"), self.ncond, int(self.mod.NBLK), int(self.mod.BLK_SIZE), P(rows), P(cols), P(lin), P(ts), P(gam), gam.shape[1],
                                 P(par), P(y0), self.n, tol, maxit, P(Y), Y.shape[0], P(info), P(finfo), P(stats))
         self.check(rc, "block_run")
 
     def pointwise_run(self, kernel, Y, gam, par, O):
-        self.lib.pointwise_run(self.addr[kernel], _ptr(Y), Y.shape[1], Y.shape[0], _ptr(gam), gam.shape[1], _ptr(par), _ptr(O), O.shape[1])
-
-    def resjac(self, y, yp, gam, par, r, Jy, Jyp):
-        return int(self.fn["_resjac_p"](*[ctypes.c_void_p(_ptr(a)) for a in (y, yp, gam, par, r, Jy, Jyp)]))
-
-    def point(self, kernel, y, gam, par, out):
-        return int(self.fn[kernel](*[ctypes.c_void_p(_ptr(a)) for a in (y, gam, par, out)]))
+        self.lib.pointwise_run(self.a(kernel), _ptr(Y), Y.shape[1], Y.shape[0], _ptr(gam), gam.shape[1], _ptr(par), _ptr(O), O.shape[1])
 
 
 def _attach_loops(mod) -> None:
-    """Give a generated module the loops with its kernels bound:
-    ``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run``,
-    ``adm_values_run`` (their arguments as documented in
-    :mod:`servodae.codegen.loops`, without the kernels and the tables),
-    and the kernels on arrays for Python callers: ``_resjac(y, yp, gam,
-    par, r, Jy, Jyp)``, ``_outputs(y, gam, par, o)``, ``_adm_values(y, gam,
-    par, v)``, ``_adm(y, gam, par, v)``.  Every array is checked against the
-    module's sizes first: the kernels take raw pointers.
+    """Give a generated module the loops of ``runtime.c`` with its kernels
+    bound: ``bdf_run``, ``radau_run``, ``block_run``, ``outputs_run``,
+    ``adm_values_run`` (their arguments as documented in ``runtime.c``,
+    without the kernels, the sizes and the tables), and the kernels on
+    arrays for Python callers: ``_resjac(y, yp, gam, par, r, Jy, Jyp)``,
+    ``_outputs(y, gam, par, o)``, ``_adm_values(y, gam, par, v)``,
+    ``_adm(y, gam, par, v)``.  Every array is checked against the module's
+    sizes first: the kernels take raw pointers.  ``mod._KERNELS`` says
+    which kernels (``"C"`` or ``"Numba"``).
 
-    The loops are the C loops (:class:`_CLoops`) for the C kernels when the
-    library builds, else the Numba loops (:class:`_NumbaLoops`); a call
-    costs a few microseconds either way.  ``mod._LOOPS`` says which."""
+    Raises
+    ------
+    CompilerError
+        Without a C compiler for the loops (:func:`.runtime.loops`).
+    """
+    lib = runtime.loops()
     hpow = _f1(mod.HPOW)
     n, nd, ncond, nin, npar, nout = (int(getattr(mod, k)) for k in ("N", "ND", "NCOND", "NIN", "NPAR", "NOUT"))
-    impl = None
-    if getattr(mod, "_CLIB", None) is not None:
-        from . import runtime
-
-        lib = runtime.runtime()
-        if lib is not None:
-            impl = _CLoops(mod, hpow, lib)
-    impl = impl or _NumbaLoops(mod, hpow)
-    mod._LOOPS = impl.name
+    impl = _Loops(mod, hpow, lib)
+    mod._KERNELS = "C" if getattr(mod, "_CLIB", None) is not None else "Numba"
 
     def rows(Y, width, what):
         if _out(Y, _F8, 2, what).shape[1] != width:
@@ -486,13 +407,13 @@ def _attach_loops(mod) -> None:
         for a, shape, what in ((r, (n,), "r"), (Jy, (n, n), "Jy"), (Jyp, (n, nd), "Jyp")):
             if _out(a, _F8, len(shape), what).shape != shape:
                 raise ValueError(f"{what} has shape {a.shape}; the kernels need {shape}")
-        return impl.resjac(y, _sized(yp, nd, "yp"), gam, par, r, Jy, Jyp)
+        return impl.call("_resjac_p", y, _sized(yp, nd, "yp"), gam, par, r, Jy, Jyp)
 
     def pointwise(name, size):
         def kernel(y, gam, par, out):
             if _out(out, _F8, 1, "out").size < size:
                 raise ValueError(f"out has {out.size} entries; the kernel writes {size}")
-            return impl.point(name + "_p", *point(y, gam, par), out)
+            return impl.call(name + "_p", *point(y, gam, par), out)
 
         kernel.__name__ = name
         return kernel
@@ -505,5 +426,5 @@ def _attach_loops(mod) -> None:
     mod._adm_values = pointwise("_adm_values", ncond)
     mod._adm = pointwise("_adm", ncond)
     for f in (bdf_run, radau_run, block_run, outputs_run, adm_values_run):
-        f.__doc__ = f"``{f.__name__}`` of :mod:`servodae.codegen.loops` with the kernels of this module."
+        f.__doc__ = f"``{f.__name__}`` of ``runtime.c`` (:mod:`servodae.codegen.runtime`) with the kernels of this module."
         setattr(mod, f.__name__, f)

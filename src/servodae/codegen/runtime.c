@@ -1,28 +1,33 @@
-/* The compiled time loops of servodae in C: the twin of loops.py.
+/* The compiled time loops of servodae: the one implementation of each
+ * time loop and of the Newton iteration (why C, measured: runtime.py).
  *
- * Each function is the same algorithm, statement for statement and in the
- * same order of floating-point operations, as the Numba function of the
- * same name in loops.py (which documents the arguments and the status
- * codes), so that with the same kernels both give the same results bit for
- * bit (tests/test_runtime.py).  Compiled once per machine (runtime.py) with
- * -O2 -ffp-contract=off and no fast-math: IEEE arithmetic as in Numba
- * (error_model='numpy'), no fused multiply-adds that Numba would not emit.
+ * The loops take a model's generated kernels (kernels.py) as function
+ * pointers, with the model's sizes and tables as arguments, so one library,
+ * compiled once per machine (runtime.py) with -O2 -ffp-contract=off and no
+ * fast-math, serves every model: IEEE arithmetic, no fused multiply-adds.
+ * Loaded with ctypes, which releases the GIL during the call, so the
+ * threads of a sweep run it on all cores.
  *
- * Why a C twin of the loops (measured, bench/README.md): with the kernels
- * in C, Numba was only needed for the loops, and a process pays for Numba
- * before the first step: its import and its first load of a cached
- * function took 0.45-0.75 s on this 2-core machine, more than the whole
- * 20,000-step rotary solve.  Loaded with ctypes, this library costs a
- * dlopen; ctypes releases the GIL during the call, so the threads of a
- * sweep run it on all cores as they run the Numba loops (nogil=True).
+ * Kernels (data pointers of C-contiguous float64 arrays, matrices
+ * row-major): resjac(y, yp, gam, par, r, Jy, Jyp) the residual F and its
+ * Jacobians dF/dy, dF/dyp; newton(y, yp, gam, par, c0, r, A, d) F and the
+ * Newton system of a BDF step with the velocities eliminated; adm(y, gam,
+ * par, v) the first violated admissibility condition or -1 (v a work array
+ * of NCOND); blk(k, y, gam, par, r, J) block k of a block lower-triangular
+ * algebraic system.  ND is the number of differential components
+ * y[:ND] = (q, q_dot), HPOW the powers of h that scale the Newton
+ * increments before the convergence test (kernels.newton_powers).
+ * Matrices are row-major; ``lda`` is a row stride.
  *
- * Matrices are row-major; ``lda`` is a row stride.  The kernels are the
- * generated C functions of a kernel library (kernels.py), passed by address.
- *
- * The status codes written to info[0] are the members of
- * servodae.errors.Status: runtime.py puts one "#define STATUS_<NAME> <code>"
- * line per member before this file when it compiles it (and the codes are
- * part of the library's name), so there is no number here to keep in step.
+ * Status: info[0] one of servodae.errors.Status (success is the caller's
+ * zero), info[1] the step, info[2] the equation with the largest residual,
+ * info[3] the condition index; finfo[0] the residual norm, finfo[1] the
+ * last scaled increment; stats[0..2] the Newton iterations, Jacobian
+ * evaluations and LU factorizations (added to).  Decoded in one place, servodae.integrators.base.check_status.
+ * runtime.py puts one "#define STATUS_<NAME> <code>" line per member of
+ * Status before this file when it compiles it (and the codes are part of
+ * the library's name), so there is no number here to keep in step.
+ * A loop returns 0, or -1 when its work arrays cannot be allocated.
  */
 #include <math.h>
 #include <stdint.h>
@@ -42,7 +47,8 @@ typedef int64_t (*block_t)(int64_t, double *, double *, double *, double *, doub
 int64_t servodae_runtime_version(void) { return 1; }
 
 /* Gaussian elimination with row equilibration and partial pivoting on the
- * leading n x n block of A (row stride lda): loops.py _solve. */
+ * leading n x n block of A (row stride lda); 0 for a (numerically) singular
+ * matrix.  Small dense systems (n <= ~60): cheaper in-line than LAPACK. */
 static int solve_dense(double *A, int64_t lda, double *b, int64_t n) {
     for (int64_t i = 0; i < n; ++i) {
         double s = 0.0;
@@ -93,12 +99,13 @@ static int solve_dense(double *A, int64_t lda, double *b, int64_t n) {
     return 1;
 }
 
-/* loops.py _stop */
+/* Newton has converged (scaled increment below tol), or stalled at the
+ * round-off floor of an ill-conditioned (index 3/5, small h) matrix. */
 static int stop(double err, double errp, int64_t it, double tol) {
     return err < tol || (it >= 2 && err < 1e-5 && err > 0.25 * errp);
 }
 
-/* loops.py _worst */
+/* The index of the largest |r_i| (the first NaN). */
 static int64_t worst(const double *r, int64_t n) {
     int64_t k = 0;
     double v = 0.0;
@@ -111,15 +118,15 @@ static int64_t worst(const double *r, int64_t n) {
     return k;
 }
 
-/* sqrt(sum r_i^2), summed in order as Numba's np.sum */
+/* sqrt(sum r_i^2), summed in order */
 static double norm2(const double *r, int64_t n) {
     double s = 0.0;
     for (int64_t i = 0; i < n; ++i) s += r[i] * r[i];
     return sqrt(s);
 }
 
-/* The status of a stopped loop (loops.py: info[0..3], finfo[0]); the
- * caller sets finfo[1] where the Numba loop does. */
+/* The status of a stopped loop (info[0..3], finfo[0]); the caller sets
+ * finfo[1]. */
 static void newton_status(int64_t *info, double *finfo, int64_t status, int64_t n, int64_t eq, double norm) {
     info[0] = status;
     info[1] = n;
@@ -136,7 +143,10 @@ static void condition_status(int64_t *info, int64_t n, int64_t c) {
 /* Work arrays of a loop in one allocation; NULL if out of memory. */
 static double *work(int64_t n) { return (double *)calloc((size_t)(n > 0 ? n : 1), sizeof(double)); }
 
-/* loops.py bdf_run; Y has nsteps rows of N, hist nh rows of N, gam rows of gs. */
+/* Fixed-step BDF (backward Euler for nalpha == 2):
+ * y'_{n+1} ~ (alpha[0] y_{n+1} + sum_j alpha[j] y_{n+1-j}) / h for the
+ * differential components y[:ND]; hist[j] is y_{n-j}.  Y has nsteps rows
+ * of N, hist nh rows of N, gam rows of gs (row n: the reference at step n + 1). */
 int64_t bdf_run(newton_t newton, pointwise_t adm, const double *HPOW, int64_t ND, int64_t NCOND,
                 const double *alpha, int64_t nalpha, double h, const double *hist, int64_t nh, int64_t N,
                 double *gam, int64_t gs, double *par, double tol, int64_t maxit,
@@ -213,7 +223,8 @@ done:
     return 0;
 }
 
-/* loops.py radau_run; gam row 3n + s is stage s of step n. */
+/* 3-stage Radau IIA, Y_i' = (1/h) sum_j W_ij (Y_j - y_n) with W = A^-1;
+ * stiffly accurate, y_{n+1} = Y_3.  gam row 3n + s is stage s of step n. */
 int64_t radau_run(resjac_t resjac, pointwise_t adm, const double *HPOW, int64_t ND, int64_t NCOND, double h,
                   const double *y0, int64_t N, double *gam, int64_t gs, double *par, const double *W,
                   const double *cc, double tol, int64_t maxit, double *Y, int64_t nsteps,
@@ -295,14 +306,19 @@ done:
     return 0;
 }
 
-/* loops.py pointwise_run: kernel(Y[n], gam[n], par, O[n]) at every point. */
+/* kernel(Y[n], gam[n], par, O[n]) at every point: the derived outputs
+ * (multipliers, load coordinates, ...) or the admissibility values. */
 int64_t pointwise_run(pointwise_t kernel, double *Y, int64_t ys, int64_t npts, double *gam, int64_t gs,
                       double *par, double *O, int64_t os) {
     for (int64_t n = 0; n < npts; ++n) kernel(Y + n * ys, gam + n * gs, par, O + n * os);
     return 0;
 }
 
-/* loops.py block_run; BLK_ROWS, BLK_COLS are NBLK x BLK_SIZE, -1 padded. */
+/* Pointwise solution of a purely algebraic, block lower-triangular system
+ * (the flat form (13)): Newton's method on the nonlinear blocks, one exact
+ * step on the linear ones; continued from the previous point with a linear
+ * extrapolation in time (so Newton stays on the branch).  BLK_ROWS,
+ * BLK_COLS are NBLK x BLK_SIZE, -1 padded. */
 int64_t block_run(block_t blk, pointwise_t adm, int64_t NCOND, int64_t NBLK, int64_t BLK_SIZE,
                   const int64_t *BLK_ROWS, const int64_t *BLK_COLS, const uint8_t *BLK_LINEAR,
                   const double *ts, double *gam, int64_t gs, double *par, const double *y0, int64_t N,

@@ -298,3 +298,38 @@ def test_time_stepping_names_the_methods_it_can_discretize(shared_chain):
         time_stepping(shared_chain, "bdf2", 0.1)
     with pytest.raises(servodae.ModelError, match=r"'chain2' is not non-minimum phase"):
         time_stepping(servodae.models.two_mass_chain(), "be-minimal", 0.1)
+
+
+def _jordan_center_and_saddle(c):
+    """The chain's saddle (+-2.309) next to two oscillators at 3 rad/s coupled by a follower
+    force c x4 on x3: a Jordan block at +-3j, written in the coordinates u = x3 + x4, v = x3 - x4,
+    whose float eigenvalues split off the axis by about sqrt(eps c)."""
+    x1, x2, u, v = (symbol(n) for n in "x1 x2 u v".split())
+    M, f = lagrange_equations((d(x1) ** 2 + 1.5 * d(x2) ** 2 + d(u) ** 2 + d(v) ** 2) / 2, 2 * (x2 - x1) ** 2, [x1, x2, u, v])
+    x3, x4 = (u + v) / 2, (u - v) / 2
+    f3, f4 = -9 * x3 + c * x4, -9 * x4
+    f = f + sp.Matrix([0, 0, f3 + f4, f3 - f4])
+    return ServoProblem(
+        [x1, x2, u, v], M, f, sp.Matrix([[1, 0, 0, 0]]), sp.Matrix([x2 + (x2 - x1) / 2]), [symbol("F")],
+        reference=servodae.rest_to_rest([0.0], [1.0], 0.0, 5.0, profile="smoothstep", rest_order=4),
+        initial_guess={"x1": 0.0, "x2": 0.0, "u": 0.0, "v": 0.0}, name="jordan",
+    )  # fmt: skip
+
+
+def test_a_jordan_block_on_the_axis_is_decided_exactly():
+    from servodae.stable import equilibria
+
+    prob = _jordan_center_and_saddle(1e4)
+    eq = equilibria(InternalDynamicsReference(prob))
+    off = np.sort(np.abs(eq.eigenvalues[0].real))
+    assert off[0] > 10 * eq.tol  # round-off alone would call all four oscillator eigenvalues hyperbolic
+    assert eq.exact == (4, 4) and eq.center(0).size == 4 and eq.unstable(0).size == 1
+    with pytest.raises(servodae.ModelError, match=r"on the imaginary axis \(exactly: 4 roots of the characteristic polynomial"):
+        servodae.solve(prob, "flat", dt=0.05)
+
+
+def test_a_horizon_too_long_for_the_mesh_is_refused_naming_the_fix():
+    prob = nmp_chain()
+    prob.pre_actuation = 1e5
+    with pytest.raises(servodae.ModelError, match=r"needs about 1e\+07 steps on \[-100000, 13.95\d*\] s .*T_pre = 1e\+05 s.*set problem.pre_actuation"):
+        servodae.solve(prob, "flat", dt=0.01)

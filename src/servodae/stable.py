@@ -62,7 +62,11 @@ problem overrides it, or the horizon itself, by attributes::
 
 Hyperbolicity and the sign of every eigenvalue are decided with the scaled
 tolerance :func:`hyperbolic_tolerance` (:data:`HYPERBOLIC_RTOL` times the
-largest eigenvalue modulus or ``1 / (tf - t0)``).  Where the method does not
+largest eigenvalue modulus or ``1 / (tf - t0)``); at an equilibrium with an
+eigenvalue near the imaginary axis (:data:`NEAR_AXIS`) the number on the
+axis is also counted exactly, in rational arithmetic from the symbolic
+equations (:func:`exact_axis_roots`), which decides where round-off (a
+Jordan block's ``sqrt(eps)`` splitting) would not.  Where the method does not
 apply it says so (:func:`classify`): an eigenvalue on the imaginary axis next
 to an unstable one, or a different number of unstable eigenvalues at the
 start and at the end (the problem changes phase along the path), is refused
@@ -108,6 +112,7 @@ __all__ = [
     "Equilibria",
     "StableInverse",
     "classify",
+    "exact_axis_roots",
     "extended_grid",
     "hyperbolic_tolerance",
     "time_stepping",
@@ -153,18 +158,30 @@ class Equilibria:
     matrices: tuple
     eigenvalues: tuple
     tol: float
+    #: Eigenvalues on the imaginary axis counted exactly (:func:`exact_axis_roots`), ``None`` where not cheap.
+    exact: tuple = (None, None)
+
+    def _axis(self, end: int) -> np.ndarray:
+        """Which eigenvalues are on the imaginary axis: those within the tolerance,
+        and, when the exact count says there are more, the nearest ones to it."""
+        ev = self.eigenvalues[end]
+        on = np.abs(ev.real) <= self.tol
+        k = self.exact[end]
+        if k is not None and k > on.sum():
+            on = np.zeros(ev.size, dtype=bool)
+            on[np.argsort(np.abs(ev.real), kind="stable")[:k]] = True
+        return on
 
     def unstable(self, end: int) -> np.ndarray:
         ev = self.eigenvalues[end]
-        return ev[ev.real > self.tol]
+        return ev[(ev.real > 0) & ~self._axis(end)]
 
     def stable(self, end: int) -> np.ndarray:
         ev = self.eigenvalues[end]
-        return ev[ev.real < -self.tol]
+        return ev[(ev.real < 0) & ~self._axis(end)]
 
     def center(self, end: int) -> np.ndarray:
-        ev = self.eigenvalues[end]
-        return ev[np.abs(ev.real) <= self.tol]
+        return self.eigenvalues[end][self._axis(end)]
 
     @property
     def non_minimum_phase(self) -> bool:
@@ -185,7 +202,85 @@ def equilibria(ref: InternalDynamicsReference) -> Equilibria:
     A = (ref.linearization(t0, y0, gam[0]), ref.linearization(tf, y1, gam[1]))
     ev = tuple(np.linalg.eigvals(a) for a in A)
     tol = hyperbolic_tolerance(np.concatenate(ev), tf - t0)
-    return Equilibria((t0, tf), (y0, y1), A, ev, tol)
+    near = NEAR_AXIS * tol / HYPERBOLIC_RTOL  # where round-off could put an eigenvalue on the wrong side
+    exact = tuple(exact_axis_roots(ref, t, y) if np.any(np.abs(e.real) <= near) else None for t, y, e in ((t0, y0, ev[0]), (tf, y1, ev[1])))
+    return Equilibria((t0, tf), (y0, y1), A, ev, tol, exact)
+
+
+#: Eigenvalues with ``|Re| <= NEAR_AXIS * scale`` are decided exactly too (:func:`exact_axis_roots`).
+NEAR_AXIS = 1e-4
+#: Most mesh steps of one boundary-value problem (the memory of its sparse LU).
+MAX_MESH = 200_000
+
+
+#: Exact decisions for at most this many internal states (the characteristic polynomial's degree).
+EXACT_MAX_STATES = 8
+
+
+def exact_axis_roots(ref: InternalDynamicsReference, t: float, y: np.ndarray) -> int | None:
+    """The number of eigenvalues on the imaginary axis of the internal
+    dynamics' linearization at the equilibrium ``y`` (unknowns of (13) at
+    rest at ``t``), decided in rational arithmetic.
+
+    The equations of (13) are differentiated symbolically and evaluated at
+    the equilibrium, the parameters and the held path, each float taken as
+    the rational number it is; the linearization ``A`` is then exact, and so
+    is its characteristic polynomial ``p``: its roots ``i w`` on the axis are
+    the real common roots of ``Re p(i w)`` and ``Im p(i w)`` (their gcd,
+    counted with multiplicity; ``w = 0`` once).  ``None`` when that is not
+    cheap: more than :data:`EXACT_MAX_STATES` internal states, or equations
+    that do not evaluate to rational numbers there (a sine of a
+    non-zero angle, say).
+    """
+    import sympy as sp
+
+    from .symbolic import derivative
+
+    form, nq = ref.form, ref.nq
+    if 2 * nq > EXACT_MAX_STATES:
+        return None
+    try:
+        dae = form.dae
+    except Exception:  # noqa: BLE001 -- a formulation from the cache without its symbolic form: not cheap
+        return None
+    q = list(dae.q)
+    qd = [derivative(v) for v in q]
+    qdd = [derivative(v, 2) for v in q]
+    w = list(dae.z) + qdd
+    at = {v: sp.Rational(0) for v in qd + qdd}  # at rest
+    by_name = {n: float(v) for n, v in zip(form.variable_names, y)}
+    for v in list(q) + list(dae.z):
+        if v.name not in by_name:
+            return None
+        at[v] = sp.Rational(by_name[v.name])
+    for k, v in ref.crane.params.items():
+        at[k] = sp.Rational(float(v))
+    path = ref.crane.reference.evaluate(t, order=dae.gamma_order)  # (order + 1, a, 1)
+    for i, g in enumerate(ref.crane.gamma):
+        at[g] = sp.Rational(float(path[0, i, 0]))
+        for k in range(1, dae.gamma_order + 1):
+            at[derivative(g, k)] = sp.Rational(0)  # held: at rest
+    F = sp.Matrix([e.expr for e in dae.equations])
+    F = F.xreplace({c: sp.Rational(float(c)) for c in F.atoms(sp.Float)})  # a float is the rational it is
+    Fx = F.jacobian(sp.Matrix(q + qd)).xreplace(at)
+    Fw = F.jacobian(sp.Matrix(w)).xreplace(at)
+    if not all(e.is_Rational for e in list(Fx) + list(Fw)):
+        return None
+    try:
+        D = -Fw.LUsolve(Fx)
+    except (ValueError, ZeroDivisionError):
+        return None
+    A = sp.zeros(2 * nq, 2 * nq)
+    A[:nq, nq:] = sp.eye(nq)
+    A[nq:, :] = D[len(dae.z) :, :]
+    om = sp.Symbol("omega", real=True)
+    coeffs = A.charpoly().all_coeffs()  # highest power first
+    on_axis = sp.expand(sum(c * (sp.I * om) ** k for k, c in enumerate(reversed(coeffs))))
+    re, im = on_axis.as_real_imag()
+    g = sp.gcd(sp.Poly(re, om, domain="QQ"), sp.Poly(im, om, domain="QQ")) if im != 0 else sp.Poly(re, om, domain="QQ")
+    if g.is_zero or g.degree() < 1:
+        return 0
+    return len(g.real_roots())  # each real root w is the eigenvalue i w, with its multiplicity
 
 
 def classify(ref: InternalDynamicsReference) -> Equilibria | None:
@@ -211,9 +306,15 @@ def classify(ref: InternalDynamicsReference) -> Equilibria | None:
     for end in (0, 1):
         if eq.center(end).size:
             lam = eq.center(end)[0]
+            k = eq.exact[end]
+            how = (
+                f"exactly: {k} roots of the characteristic polynomial there, in rational arithmetic"
+                if k
+                else f"|Re| <= {eq.tol:.2g} 1/s"
+            )
             raise ModelError(
                 f"the internal dynamics of {name!r} have eigenvalue {_fmt(lam)} on the imaginary axis "
-                f"(|Re| <= {eq.tol:.2g} 1/s) at the equilibrium at t = {eq.times[end]:g} s and an unstable one "
+                f"({how}) at the equilibrium at t = {eq.times[end]:g} s and an unstable one "
                 f"({_fmt(eq.unstable(0).tolist()[0] if eq.unstable(0).size else eq.unstable(1)[0])}): causal integration "
                 "diverges and stable inversion needs hyperbolic equilibria (no eigenvalue on the imaginary axis); "
                 "add damping to the mode or choose another output"
@@ -292,6 +393,18 @@ class StableInverse(InternalDynamicsReference):
             post = cut / float(np.min(rates)) if rates.size else 0.0
         return pre, post
 
+    def _check_size(self, steps: float, a: float, b: float) -> None:
+        """Refuse a boundary-value problem of more than :data:`MAX_MESH` steps, naming the horizon."""
+        if steps > MAX_MESH:
+            pre, post = self.horizon()
+            slow = min(np.abs(np.concatenate([self.eq.unstable(0), self.eq.stable(1)]).real), default=float("nan"))
+            raise ModelError(
+                f"the stable inverse of {self.crane.name!r} needs about {steps:.3g} steps on "
+                f"[{a:.6g}, {b:.6g}] s (more than {MAX_MESH}): its slowest decay rate is {slow:.3g} 1/s "
+                f"(T_pre = {pre:.4g} s, T_post = {post:.4g} s); set problem.pre_actuation and post_actuation (s), "
+                "a larger problem.stable_tol, fewer problem.stable_steps or a larger dt"
+            )
+
     def _grid(self, t: np.ndarray) -> np.ndarray:
         """The output times: a solution's grid extended by whole steps, else ``t``."""
         path = self.crane.reference
@@ -301,6 +414,7 @@ class StableInverse(InternalDynamicsReference):
             return t
         dt = float(d[0])
         pre, post = self.horizon()
+        self._check_size((pre + post) / dt + t.size, path.t0 - pre, path.tf + post)
         n_pre = int(math.ceil(pre / dt - 1e-9))
         left = path.t0 - dt * np.arange(n_pre, 0, -1)
         right = np.empty(0)
@@ -381,6 +495,7 @@ class StableInverse(InternalDynamicsReference):
         pre, post = self.horizon()
         a, b = min(path.t0 - pre, out[0]), max(path.tf + post, out[-1])
         h = self._step()
+        self._check_size((b - a) / h + out.size, a, b)
         knots = np.unique(np.concatenate([[a], out, [b]]))
         pieces = [knots[:1]]
         for lo, hi in zip(knots[:-1], knots[1:]):

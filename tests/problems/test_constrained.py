@@ -273,3 +273,56 @@ def test_command_line_solves_and_verifies_the_slider_crank():
     assert rc == 0, err
     assert "max |NUM - REF| against the flat reference: tau 0.0239 N m" in out
     assert "deviation: 0.0251 m" in out
+
+
+@pytest.fixture(scope="module")
+def four_bar():
+    """A crank-rocker four-bar in the vertical plane with sympy.physics.mechanics:
+    crank a, coupler b, rocker c, ground d (angles from the x axis), two loop
+    closures as hol_coneqs, the crank torque, the x coordinate of the
+    coupler's midpoint prescribed: an output that is a function of the
+    coordinates, not one of them."""
+    from sympy.physics.mechanics import LagrangesMethod, Lagrangian, Point, ReferenceFrame, RigidBody, dynamicsymbols, inertia
+
+    t1, t2, t3, tau = dynamicsymbols("theta1 theta2 theta3 tau")
+    a, b, c, dd, m1, m2, m3, g = sp.symbols("a b c d m1 m2 m3 g")
+    N, O = ReferenceFrame("N"), Point("O")
+    frames = [N.orientnew(f"F{i}", "Axis", [q, N.z]) for i, q in enumerate((t1, t2, t3))]
+    A = O.locatenew("A", a * frames[0].x)
+    D = O.locatenew("D", dd * N.x)
+    centres = [O.locatenew("C1", a / 2 * frames[0].x), A.locatenew("C2", b / 2 * frames[1].x), D.locatenew("C3", c / 2 * frames[2].x)]
+    for p in centres:
+        p.set_vel(N, p.pos_from(O).dt(N))
+    bodies = []
+    for k, (fr, cen, m, ln) in enumerate(zip(frames, centres, (m1, m2, m3), (a, b, c))):
+        body = RigidBody(f"link{k + 1}", cen, fr, m, (inertia(fr, 0, 0, m * ln**2 / 12), cen))
+        body.potential_energy = m * g * cen.pos_from(O).dot(N.y)
+        bodies.append(body)
+    loop = (A.pos_from(O) + b * frames[1].x - D.pos_from(O) - c * frames[2].x).to_matrix(N)[:2, 0]
+    lm = LagrangesMethod(Lagrangian(N, *bodies), [t1, t2, t3], hol_coneqs=list(loop), forcelist=[(frames[0], tau * N.z)], frame=N)
+    lm.form_lagranges_equations()
+    xm = centres[1].pos_from(O).dot(N.x)
+    return servodae.from_mechanics(
+        lm, outputs=[xm], params=dict(a=0.1, b=0.35, c=0.3, d=0.4, m1=0.3, m2=0.8, m3=0.6, g=9.81),
+        reference=servodae.rest_to_rest([0.2], [0.13], 0.0, 1.0), initial_guess=dict(theta1=0.9, theta2=0.6623, theta3=1.7784),
+        name="four_bar",
+    )
+
+
+def test_four_bar_through_from_mechanics(four_bar):
+    assert [f.index for f in constrained_forms(four_bar)] == [3, 1] and four_bar.output_names == ("s1",)
+    exact = servodae.solve(four_bar, "flat", dt=0.01)
+    out = four_bar.output_values(exact)["s1"]
+    assert np.max(np.abs(out - four_bar.reference.jets(exact.t, 0)[:, 0])) < 1e-12
+    # the loop closures do no work: the torque's power is the rate of the energy T + V
+    q = list(four_bar.q)
+    qd, qdd = [d(s) for s in q], [d(s, 2) for s in q]
+    T = (sp.Matrix(qd).T * four_bar.mass_matrix * sp.Matrix(qd))[0] / 2
+    Vdot = -sum((fi.xreplace(dict.fromkeys(qd, 0)) * v for fi, v in zip(four_bar.f, qd)), sp.S.Zero)  # f at rest is -dV/dq
+    dE = (sum(sp.diff(T, x) * y for x, y in zip(q + qd, qd + qdd)) + Vdot).xreplace(four_bar.params)
+    rate = sp.lambdify(q + qd + qdd, dE)(*[exact[s.name + sfx] for sfx in ("", "_hat", "_tilde") for s in q])
+    power = exact["tau"] * exact["theta1_hat"]
+    assert np.max(np.abs(power - rate)) < 1e-10 * np.max(np.abs(power))
+    assert servodae.verify(exact).max_deviation < 1e-6
+    fitted, errs = _order(four_bar, "be-constrained", [0.02, 0.01, 0.005], "tau")
+    assert abs(fitted - 1.0) < 0.1, errs

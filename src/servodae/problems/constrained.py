@@ -414,14 +414,18 @@ class ConstrainedServoProblem(ProblemBase):
 
     @property
     def guess_origin(self):
-        """Newton's start of the exact inverse at ``t0``, ``(jets, y)`` in the
-        layout of the ``"flat"`` formulation (:meth:`FlatReference._guess`):
-        the initial guess for the coordinates, zero velocities,
-        accelerations, controls and multipliers.
+        """``None`` (or a sweep case's origin, set by :func:`servodae.solving.case`),
+        after keeping Newton's start of the exact inverse at ``t0`` with the
+        ``"flat"`` formulation: the initial guess for the coordinates, zero
+        velocities, accelerations, controls and multipliers.
 
-        The generic start (``_Reference._guess_from_initial``) gives no
-        value to multipliers, which the crane's exact form (13) eliminates
-        but this form keeps; a case of a sweep sets its own origin.
+        The generic start (``servodae.reference._Reference._guess_from_initial``)
+        gives no value to multipliers, which the crane's exact form (13)
+        eliminates but this form keeps (``no initial value for lambda1``);
+        until it does, the start is kept where ``_Reference._guess`` looks
+        for it first (the formulation's ``_newton_guess``, keyed by the
+        initial guess).  :class:`FlatReference` reads this attribute before
+        every first guess.
         """
         kept = self.__dict__.get("guess_origin")
         if kept is not None:
@@ -430,12 +434,16 @@ class ConstrainedServoProblem(ProblemBase):
         from ..symbolic import derivative
 
         form = formulation(self, "flat")
-        st = {}
-        for c in self.q:
-            st[c] = self.initial_guess.get(c, 1.0)
-            st[derivative(c)] = st[derivative(c, 2)] = 0.0
-        st.update({v: 0.0 for v in self.u + self.lam})
-        return form.jets([self.reference.t0])[0], form.y_from_state(st)
+        key = tuple(sorted((s.name, float(v)) for s, v in self.initial_guess.items()))
+        seeded = form.__dict__.get("_newton_guess")
+        if seeded is None or seeded[0] != key:
+            st = {}
+            for c in self.q:
+                st[c] = self.initial_guess.get(c, 1.0)
+                st[derivative(c)] = st[derivative(c, 2)] = 0.0
+            st.update({v: 0.0 for v in self.u + self.lam})
+            form.__dict__["_newton_guess"] = (key, form.y_from_state(st))
+        return None
 
     @guess_origin.setter
     def guess_origin(self, value) -> None:

@@ -14,7 +14,7 @@ each n's kernels new):
 * codegen s   -- kernel generation and C compilation (formulation() minus
                  the reduction it repeats)
 * solve s     -- the exact inverse on the grid dt = 0.01 s over the 5 s
-                 maneuver (501 points, kernels loaded; best of 3)
+                 maneuver (501 points, kernels loaded; best of 5)
 * step us     -- solve s per grid point
 * ops         -- operations (SymPy count_ops) of what the block solve's
                  kernels evaluate: each block's residuals and its Jacobian
@@ -83,7 +83,7 @@ def measure(n: int) -> dict:
     t4 = time.perf_counter()
     t = time_grid(prob.reference, 0.01)
     solves = []
-    for _ in range(3):
+    for _ in range(5):
         a = time.perf_counter()
         values = dummy_inverse(prob, t)
         solves.append(time.perf_counter() - a)

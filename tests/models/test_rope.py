@@ -92,3 +92,30 @@ def test_forward_simulation_of_rope3_follows_the_load_path():
     g, masses = 9.81, 100.0 + 2 * 20.0
     assert sol["M_w"][0] == pytest.approx(-masses * g * 0.1, rel=1e-12)
     assert abs(sol["F_t"][-1]) < 1e-8
+
+
+def _heavy_chain_error(n: int, Lc=2.0, g=9.81, A=1e-3, tf=4.0) -> float:
+    """Largest trolley deviation, relative to the load's displacement ``A``,
+    of the uniform n-segment rope (equal masses, segments ``Lc / n``, load
+    moved by ``A`` horizontally: linear to ``A^2``) from the heavy chain of
+    Petit and Rouchon (2001), ``x(z, t) = 1/(2 pi) int y(t + 2 sqrt(z/g) sin th) dth``
+    at the suspension ``z = Lc`` (``y`` the free end's path; the wave
+    equation ``x_tt = (g z x_z)_z`` of the linearized chain)."""
+    masses = dict(masses=[1.0] * (n - 1), L=Lc / n) if n > 1 else {}
+    prob = rope(n, start=(0.0, -Lc), end=(A, -Lc), tf=tf, rest_order=10, m=1.0, m_t=1.0, **masses)
+    t = np.linspace(0.0, tf, 201)
+    s = dummy_inverse(prob, t)["s"]
+    theta = np.linspace(-np.pi, np.pi, 401)[:-1]  # periodic: the trapezoidal rule is spectrally accurate
+    shifted = np.clip(t[:, None] + 2 * np.sqrt(Lc / g) * np.sin(theta)[None, :], 0.0, tf)  # at rest outside [0, tf]
+    y = prob.reference.evaluate(shifted.ravel(), 0)[0][0].reshape(shifted.shape)
+    return float(np.max(np.abs(s - y.mean(axis=1)))) / A
+
+
+def test_uniform_rope_converges_to_the_heavy_chain_at_order_one_over_n():
+    """The lumped masses carry the tension of the segment's upper end: an
+    error of order 1/n in the trolley's motion (measured n e(n) = 0.061,
+    0.055, 0.053, 0.051 for n = 2, 3, 4, 6: the order between 3 and 4 is 1.15)."""
+    e3, e4 = _heavy_chain_error(3), _heavy_chain_error(4)
+    order = np.log(e3 / e4) / np.log(4 / 3)
+    assert 0.9 < order < 1.4
+    assert 0.045 < 4 * e4 < 0.07

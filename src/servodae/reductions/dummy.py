@@ -115,38 +115,38 @@ def structure(problem) -> Structure:
         return _crane_structure(problem)
     if isinstance(problem, ServoProblem) and problem.crane is not None and problem.crane.minimal is not None:
         return _minimal_of_crane(problem)
-    return _servo_structure(problem)
+    if isinstance(problem, ServoProblem):
+        return _servo_structure(problem)
+    return _redundant_structure(problem)  # a servo problem with constraints in redundant coordinates
 
 
 def _gamma_rows(problem, outputs, label):
     return [Equation(label, sp.expand(o - g), g.name) for o, g in zip(outputs, problem.gamma)]
 
 
+def _redundant_structure(problem, labels=("(a)", "(b)", "(c)")) -> Structure:
+    """From the problem interface: ``M q'' - f - B^T u + G^T lambda = 0``,
+    ``g(q) = 0``, ``s(q) - gamma = 0`` (the sign of (2a); without
+    constraints (1a)-(1b))."""
+    q, lam = list(problem.coordinates), list(problem.multipliers)
+    res = problem.mass_matrix * sp.Matrix([derivative(s, 2) for s in q]) - problem.forcing
+    if lam:
+        res += problem.constraints.jacobian(sp.Matrix(q)).T * sp.Matrix(lam)
+    eqs = [Equation(labels[0], sp.expand(e), s.name) for e, s in zip(res, q)]
+    if lam:
+        eqs += [Equation(labels[1], sp.expand(g), str(k + 1)) for k, g in enumerate(problem.constraints)]
+    eqs += _gamma_rows(problem, problem.outputs, labels[2])
+    roles = {u: "control" for u in problem.controls} | {m: "multiplier" for m in lam}
+    guess = {s: float(problem.initial_guess.get(s, 0.0)) for s in q}
+    return Structure(tuple(q) + tuple(problem.controls) + tuple(lam), tuple(eqs), roles, {s: 1 for s in q}, guess, problem)
+
+
 def _servo_structure(servo: ServoProblem) -> Structure:
-    mu = list(servo.mu)
-    res = servo.mass_matrix * sp.Matrix([derivative(s, 2) for s in mu]) - servo.forcing
-    eqs = [Equation("(1a)", sp.expand(e), s.name) for e, s in zip(res, mu)] + _gamma_rows(servo, servo.outputs, "(1b)")
-    return Structure(
-        tuple(mu) + tuple(servo.u),
-        tuple(eqs),
-        {u: "control" for u in servo.u},
-        {s: 1 for s in mu},
-        {s: float(servo.initial_guess.get(s, 0.0)) for s in mu},
-        servo,
-    )
+    return _redundant_structure(servo, ("(1a)", "", "(1b)"))
 
 
 def _crane_structure(crane: CraneProblem) -> Structure:
-    q, lam = list(crane.q), list(crane.lam)
-    G = crane.constraints.jacobian(sp.Matrix(q))
-    res = crane.mass_matrix * sp.Matrix([derivative(s, 2) for s in q]) - crane.forcing + G.T * sp.Matrix(lam)
-    eqs = [Equation("(2a)", sp.expand(e), s.name) for e, s in zip(res, q)]
-    eqs += [Equation("(2b)", sp.expand(g), str(k + 1)) for k, g in enumerate(crane.constraints)]
-    eqs += _gamma_rows(crane, crane.x, "(2c)")
-    roles = {u: "control" for u in crane.u} | {m: "multiplier" for m in lam}
-    return Structure(
-        tuple(q) + tuple(crane.u) + tuple(lam), tuple(eqs), roles, {s: 1 for s in q}, {s: float(crane.initial_guess.get(s, 0.0)) for s in q}, crane
-    )
+    return _redundant_structure(crane, ("(2a)", "(2b)", "(2c)"))
 
 
 def _minimal_of_crane(servo: ServoProblem) -> Structure:
@@ -318,7 +318,7 @@ def dummy_form(problem) -> DAE:
         dummies,
         tuple(sorted({e.label for e in eqs})),
         roles,
-        st.problem if isinstance(st.problem, (CraneProblem, ServoProblem)) else problem,
+        st.problem,
         key=f"{problem.name}|dummy",
     )
 

@@ -125,3 +125,21 @@ def test_the_open_loop_warning_says_why_and_what_a_smaller_step_gives():
     res = run_here("solve", boom, "--method", "be-redundant", "--dt", "0.01", "--verify")
     assert res.returncode == 0, res.stderr
     assert "open loop" in res.stderr and "order 1 in dt" in res.stderr and "10x smaller --dt" in res.stderr
+
+
+def test_a_new_reference_keeps_the_branch_of_the_guess():
+    """with_reference keeps the initial guess, given near the old start; the
+    exact inverse continues from there (it named 'rope length l is not
+    positive at t = 0 s' for a load 4 m below the trolley: Newton had jumped
+    to the mirror branch l -> -l)."""
+    import servodae
+
+    planar = servodae.models.planar()
+    moved = planar.with_reference(servodae.rest_to_rest([20.0, -4.0], [25.0, -1.0], 0.0, 3.0))
+    sol = servodae.solve(moved, "be-redundant", dt=0.01)
+    assert sol["l"][0] == pytest.approx(4.0, rel=1e-12) and sol["s"][0] == pytest.approx(20.0, rel=1e-12)
+    given = planar.with_reference(servodae.rest_to_rest([20.0, -4.0], [25.0, -1.0], 0.0, 3.0), initial_guess={"s": 20.0, "l": 4.0, "x": 20.0, "z": -4.0})
+    assert servodae.solve(given, "be-redundant", dt=0.01)["F_t"] == pytest.approx(sol["F_t"], rel=1e-9, abs=1e-9)
+    above = planar.with_reference(servodae.rest_to_rest([0.0, 0.5], [3.0, -1.0], 0.0, 3.0))
+    with pytest.raises(servodae.ServoDAEError, match="rope length l"):  # a load above the rail: the real cause
+        servodae.solve(above, "be-redundant", dt=0.01)

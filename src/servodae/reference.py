@@ -14,6 +14,18 @@ from .errors import ConvergenceError, ModelError, Status
 from .formulations import formulation
 from .integrators import BlockSolve, IntegrationFailure
 from .integrators.base import check_status
+from .stable import (
+    BVP_RATE,
+    BVP_STEPS,
+    HORIZON_TOL,
+    MAX_MESH,
+    Equilibria,
+    classify,
+    collocation,
+    format_mode,
+    hyperbolic_tolerance,
+    seconds,
+)
 
 if TYPE_CHECKING:
     from .problems import CraneProblem
@@ -22,7 +34,7 @@ if TYPE_CHECKING:
 # problem, not to solve one: a planned solve (servodae.plan) runs
 # FlatReference.solve without them.
 
-__all__ = ["FlatReference", "InternalDynamicsReference", "exact_reference", "format_mode", "minimal_coordinates"]
+__all__ = ["FlatReference", "InternalDynamicsReference", "StableInverse", "exact_reference", "minimal_coordinates"]
 
 #: Points of the continuation from a problem's start to a case's moved start (:meth:`FlatReference._guess`).
 START_PATH = 9
@@ -132,6 +144,8 @@ class FlatReference(_Reference):
         solution branch, which the initial guess was given for)."""
         origin = getattr(self.crane, "guess_origin", None)
         if origin is None:
+            origin = _origin(getattr(self.crane, "guess_from", None))
+        if origin is None:
             return super()._guess()
         if getattr(self, "_moved_guess", None) is None:
             g_from, y_from = origin
@@ -139,7 +153,12 @@ class FlatReference(_Reference):
             w = np.linspace(0.0, 1.0, START_PATH)
             path = g_from[None, :] * (1 - w[:, None]) + g0[None, :] * w[:, None]
             path[-1] = g0
-            Y, _ = BlockSolve().solve(self.form, w, y_from, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
+            if np.array_equal(g_from, g0):
+                return super()._guess()
+            try:
+                Y, _ = BlockSolve().solve(self.form, w, y_from, path, what="flat form (13a)-(13d) at t0, continued from the problem's start")
+            except IntegrationFailure:  # the straight path crosses a singular configuration: the guess as given
+                return super()._guess()
             self._moved_guess = Y[-1]
         return self._moved_guess.copy()
 
@@ -358,6 +377,24 @@ def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
     return st
 
 
+def _origin(problem):
+    """``(jets, y)`` at the start of ``problem``, the problem whose initial
+    guess another one keeps (:meth:`~servodae.problems.ProblemBase.with_reference`
+    without a new guess), or ``None`` when there is none or its start cannot
+    be computed."""
+    if problem is None or getattr(problem, "reference", None) is None:
+        return None
+    kept = problem.__dict__.get("_start_origin")
+    if kept is None:
+        try:
+            _, Y, gam = FlatReference(problem).solve([problem.reference.t0])
+            kept = (gam[0].copy(), Y[0].copy())
+        except (ConvergenceError, ModelError):
+            kept = False
+        problem.__dict__["_start_origin"] = kept
+    return kept or None
+
+
 #: Start selections by structure (see :func:`_selection`).
 _SELECTIONS: dict = {}
 
@@ -473,13 +510,6 @@ def minimal_coordinates(crane: CraneProblem, Q: np.ndarray, guess: np.ndarray, o
     return np.array(out)
 
 
-def format_mode(names, v: np.ndarray) -> str:
-    """A mode by its largest components, ``"y: 0.12, y_dot: 1"`` (scaled to the largest)."""
-    v = np.asarray(v)
-    v = v / max(np.max(np.abs(v)), 1e-300)
-    return ", ".join(f"{n}: {abs(c):.2g}" for n, c in zip(names, v) if abs(c) > 1e-3)
-
-
 def _lstsq(D: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Least-squares solutions of ``D[t] x[:, t] = r[:, t]`` for every ``t``
     (``D``: (T, n, f) of full column rank, ``r``: (n, T)); returns (f, T)."""
@@ -514,7 +544,7 @@ class InternalDynamicsReference(_Reference):
     time -- the first unstable time when the problem changes from minimum to
     non-minimum phase along the path.  A problem that is non-minimum phase
     at hyperbolic start and end equilibria gets the bounded, non-causal
-    inverse instead (:class:`servodae.stable.StableInverse`, chosen by
+    inverse instead (:class:`StableInverse`, chosen by
     :func:`exact_reference`).
     """
 
@@ -627,8 +657,6 @@ class InternalDynamicsReference(_Reference):
         the problem changes from minimum to non-minimum phase, reported with
         the first time it is unstable.
         """
-        from .stable import hyperbolic_tolerance
-
         step = max(1, len(times) // self.STABILITY_SAMPLES)  # sampled, then refined where it turns
         samples = list(range(0, len(times), step))
         worst, where = -np.inf, None
@@ -773,13 +801,216 @@ class InternalDynamicsReference(_Reference):
         return Y
 
 
+class StableInverse(InternalDynamicsReference):
+    """The bounded, non-causal exact inverse of a non-minimum-phase problem
+    (see the module docstring).
+
+    :meth:`solve` on a solution's grid (equidistant, starting at ``t0``:
+    what :func:`servodae.solve` asks for) returns the grid extended by whole
+    steps to ``[t0 - T_pre, tf + T_post]`` (:meth:`horizon`), which the
+    :class:`~servodae.Solution` then covers; on any other times, and when
+    the reference is called (``ref(t)``, :func:`servodae.flat_solution`,
+    ``Solution.reference()``), the values at exactly the times asked for,
+    computed on a mesh through them over the whole horizon.  Time stepping from ``t0`` is refused (:meth:`start`): the
+    internal dynamics are unstable, and the start of the maneuver is not at
+    rest.
+
+    Parameters
+    ----------
+    problem : CraneProblem or ServoProblem
+    eq : servodae.stable.Equilibria
+        From :func:`servodae.stable.classify`.
+
+    References
+    ----------
+    See :mod:`servodae.stable` (Devasia, Chen and Paden 1996; Taylor and Li
+    2002; Seifried 2014; Drücker and Seifried 2022).
+    """
+
+    def __init__(self, problem, eq: Equilibria, initial: dict | None = None):
+        super().__init__(problem, initial)
+        self.eq = eq
+
+    # -- the horizon -------------------------------------------------------------------
+    def horizon(self) -> tuple[float, float]:
+        """``(T_pre, T_post)`` in s: the problem's ``pre_actuation`` and
+        ``post_actuation`` if set, else from the decay rates with
+        ``problem.stable_tol`` (default :data:`HORIZON_TOL`)."""
+        tol = getattr(self.crane, "stable_tol", None)
+        if tol is None:
+            tol = HORIZON_TOL
+        if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < 1:
+            raise ParameterError(f"stable_tol = {tol!r} of {self.crane.name!r} must be a number in (0, 1), e.g. 1e-8")
+        cut = math.log(1.0 / tol)
+        pre, post = seconds(self.crane, "pre_actuation"), seconds(self.crane, "post_actuation")
+        if pre is None:
+            rates = self.eq.unstable(0).real
+            pre = cut / float(np.min(rates)) if rates.size else 0.0
+        if post is None:
+            rates = -self.eq.stable(1).real
+            post = cut / float(np.min(rates)) if rates.size else 0.0
+        return pre, post
+
+    def _check_size(self, steps: float, a: float, b: float) -> None:
+        """Refuse a boundary-value problem of more than :data:`MAX_MESH` steps, naming the horizon."""
+        if steps > MAX_MESH:
+            pre, post = self.horizon()
+            slow = min(np.abs(np.concatenate([self.eq.unstable(0), self.eq.stable(1)]).real), default=float("nan"))
+            raise ModelError(
+                f"the stable inverse of {self.crane.name!r} needs about {steps:.3g} steps on "
+                f"[{a:.6g}, {b:.6g}] s (more than {MAX_MESH}): its slowest decay rate is {slow:.3g} 1/s "
+                f"(T_pre = {pre:.4g} s, T_post = {post:.4g} s); set problem.pre_actuation and post_actuation (s), "
+                "a larger problem.stable_tol, fewer problem.stable_steps or a larger dt"
+            )
+
+    def _grid(self, t: np.ndarray) -> np.ndarray:
+        """The output times: a solution's grid extended by whole steps, else ``t``."""
+        path = self.crane.reference
+        span = path.tf - path.t0
+        d = np.diff(t)
+        if t.size < 2 or abs(t[0] - path.t0) > 1e-9 * span or not np.all(np.abs(d - d[0]) <= 1e-9 * d[0]):
+            return t
+        dt = float(d[0])
+        pre, post = self.horizon()
+        self._check_size((pre + post) / dt + t.size, path.t0 - pre, path.tf + post)
+        n_pre = int(math.ceil(pre / dt - 1e-9))
+        left = path.t0 - dt * np.arange(n_pre, 0, -1)
+        right = np.empty(0)
+        if t[-1] >= path.tf - 1e-9 * span:
+            n_post = int(math.ceil((path.tf + post - t[-1]) / dt - 1e-9))
+            right = t[-1] + dt * np.arange(1, max(n_post, 0) + 1)
+        return np.concatenate([left, t, right])
+
+    # -- the reference interface -------------------------------------------------------
+    def start(self, form, t0: float) -> np.ndarray:
+        """Refused: time stepping from ``t0`` integrates unstable internal dynamics causally."""
+        lam = self.eq.unstable(0)[0]
+        A = self.eq.matrices[0]
+        ev, vec = np.linalg.eig(A)
+        v = vec[:, int(np.argmin(np.abs(ev - lam)))]
+        raise ModelError(
+            f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue {_fmt(lam)} "
+            f"at t = {self.eq.times[0]:g} s, mode ({format_mode(self.form.variable_names[: 2 * self.nq], v)}); time "
+            "stepping from t0 diverges and its start is not at rest: method 'flat' gives the bounded, non-causal "
+            "inverse (stable inversion with pre- and post-actuation), and servodae.stable_stepping.time_stepping(problem, "
+            "method, dt) the method's discretization over the extended horizon with its boundary conditions"
+        )
+
+    def __call__(self, t) -> dict[str, np.ndarray]:
+        """All quantities by name at exactly the times ``t`` (never extended)."""
+        t, Y, gam = self.solve(t, extend=False)
+        out = self.form.named(Y, gam)
+        out["t"] = t
+        return out
+
+    def solve(self, t, extend: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unknowns of (13) of the bounded solution: ``(times, Y, gam)``; with
+        ``extend``, on the extended grid for a solution's grid (see the class
+        docstring)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.initial:
+            raise ModelError(
+                f"initial values {sorted(self.initial)} of the internal states of {self.crane.name!r} cannot be given: "
+                "for a non-minimum-phase problem the boundary conditions of the stable inverse fix them; drop them"
+            )
+        if t.size > 1 and not np.all(np.diff(t) > 0):
+            ts, inverse = np.unique(t, return_inverse=True)
+            _, Ys, _ = self.solve(ts, extend=False)
+            return t, Ys[inverse], self.form.jets(t)
+        out = self._grid(t) if extend else t
+        memo = self.crane.cache("_internal_solutions", dict)
+        key = ("stable-bvp", tuple(self.crane.param_values()), id(self.crane.reference), self.horizon(), self._step(), out.tobytes())
+        if key not in memo:
+            Y = self._bvp(out)
+            while len(memo) >= 4 * self.MEMO_ENTRIES:  # a few solutions kept, as the causal reference does
+                memo.pop(next(iter(memo)))
+            memo[key] = Y
+        if out is not t:  # the grid the Solution of this solve takes (extended_grid)
+            memo[("stable-grid", t.tobytes())] = (out, (float(self.crane.reference.t0), float(self.crane.reference.tf)))
+        Y = memo[key]
+        return out, Y.copy(), self.form.jets(out)
+
+    # -- the boundary-value problem ----------------------------------------------------
+    def _step(self) -> float:
+        """The longest Radau step: ``(tf - t0) / problem.stable_steps`` if set, else
+        ``min((tf - t0) / BVP_STEPS, BVP_RATE / max |lambda|)``."""
+        path = self.crane.reference
+        span = path.tf - path.t0
+        steps = getattr(self.crane, "stable_steps", None)
+        if steps is not None:
+            if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or steps < 1:
+                raise ParameterError(
+                    f"stable_steps = {steps!r} of {self.crane.name!r} must be a whole number of Radau steps per "
+                    f"maneuver >= 1 (default: {BVP_STEPS}, or more for fast internal dynamics); delete it for the default"
+                )
+            return span / int(steps)
+        ev = np.concatenate(self.eq.eigenvalues)
+        return min(span / BVP_STEPS, BVP_RATE / max(float(np.max(np.abs(ev))), 1e-300))
+
+    def _mesh(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Radau mesh over the horizon through every output time; the output's indices in it."""
+        path = self.crane.reference
+        pre, post = self.horizon()
+        a, b = min(path.t0 - pre, out[0]), max(path.tf + post, out[-1])
+        h = self._step()
+        self._check_size((b - a) / h + out.size, a, b)
+        knots = np.unique(np.concatenate([[a], out, [b]]))
+        pieces = [knots[:1]]
+        for lo, hi in zip(knots[:-1], knots[1:]):
+            m = max(1, int(math.ceil((hi - lo) / h - 1e-9)))
+            pieces.append(lo + (hi - lo) * np.arange(1, m + 1) / m)
+            pieces[-1][-1] = hi
+        mesh = np.concatenate(pieces)
+        return mesh, np.searchsorted(mesh, out)
+
+    def _boundary(self):
+        """The boundary conditions in the internal states ``x = (q, q_dot)``:
+        ``x(left) = x_0 + Zu c`` (``Zu``: the unstable invariant subspace of
+        the start equilibrium, from the ordered real Schur form, ``c`` free),
+        ``R (x(right) - x_1) = 0`` (``R``: the rows orthogonal to the stable
+        invariant subspace of the end equilibrium)."""
+        from scipy.linalg import schur
+
+        m = 2 * self.nq
+        Z0 = schur(self.eq.matrices[0], output="real", sort=lambda x, y=0.0: x > 0)[1]
+        Z1 = schur(self.eq.matrices[1], output="real", sort=lambda x, y=0.0: x < 0)[1]
+        nu, ns = self.eq.unstable(0).size, self.eq.stable(1).size
+        return Z0[:, :nu], self.eq.states[0][:m], Z1[:, ns:].T, self.eq.states[1][:m]
+
+    def _bvp(self, out: np.ndarray) -> np.ndarray:
+        from .integrators import RadauIIA
+
+        f, nq = self.form, self.nq
+        m = 2 * nq
+        mesh, idx = self._mesh(out)
+        Zu, xe0, R, xe1 = self._boundary()
+        ye0, ye1 = self.eq.states
+
+        def left(cvec):
+            return xe0 + Zu @ cvec, Zu
+
+        ts = (mesh[:-1, None] + RadauIIA.c[None, :] * np.diff(mesh)[:, None]).ravel()
+        w = np.clip((ts - self.eq.times[0]) / max(self.eq.times[1] - self.eq.times[0], 1e-300), 0.0, 1.0)[:, None]
+        guess = (1 - w) * ye0[None, :] + w * ye1[None, :]
+        c, Y = collocation(self, f, RadauIIA.c, RadauIIA.W, mesh, left, np.zeros(Zu.shape[1]), np.arange(m), R, xe1, guess)
+        ends = np.empty((mesh.size, f.n))
+        ends[1:] = Y[RadauIIA.c.size - 1 :: RadauIIA.c.size]
+        x0 = left(c)[0]
+        z, _ = self._algebraic(float(mesh[0]), x0[:nq], x0[nq:], ye0[m:].copy(), np.zeros(nq), f.jets([mesh[0]])[0])
+        ends[0, :m], ends[0, m:] = x0, z
+        return ends[idx]
+
+    NEWTON_ITERATIONS = 30
+
+
+
 def exact_reference(problem, initial: dict | None = None):
     """The reference of ``problem``: :class:`FlatReference` when it is
     differentially flat; when its index-1 form keeps differential coordinates
     (a crane with internal dynamics, ``a < n - a``, or such a servo problem):
     :class:`InternalDynamicsReference` (integrated from rest at ``t0``) when
     the internal dynamics are stable or have a center at the start and end
-    equilibria, :class:`servodae.stable.StableInverse` (the bounded,
+    equilibria, :class:`StableInverse` (the bounded,
     non-causal inverse) when they are hyperbolic with unstable eigenvalues
     (non-minimum phase).
 
@@ -791,8 +1022,6 @@ def exact_reference(problem, initial: dict | None = None):
     if getattr(problem, "planned", False):  # a problem of a solve plan: flat, its reference kept
         return problem.exact_reference()
     if formulation(problem, "flat").nq:  # not flat: the index-1 form keeps internal dynamics (Remark 6)
-        from .stable import StableInverse, classify
-
         ref = InternalDynamicsReference(problem, initial)
         eq = classify(ref)
         return ref if eq is None else StableInverse(problem, eq, initial)

@@ -227,6 +227,7 @@ class ProblemBase:
         "_projection_blocks_cache",  # projection_blocks: pivots at the sample point, by split
         "_projection_index",  # the computed index of a servo problem's projection form
         "_internal_solutions",  # the internal-dynamics reference on the grids asked for (a few)
+        "_start_origin",  # the exact inverse at t0, from which a copy with another reference continues
     )
     #: Caches of the symbolic model alone; shared by copies.
     _MODEL_CACHES: tuple[str, ...] = (
@@ -430,13 +431,22 @@ class ProblemBase:
         reference : Trajectory
             With one component per control.
         initial_guess : mapping, optional
-            Symbol (or name) -> value; default: keep the current guess.
+            Symbol (or name) -> value; default: keep the current guess, which
+            was given near the old start: the exact inverse at the new start
+            is then continued from the old one along a straight path of the
+            reference's values at ``t0``.
         """
         new = copy.copy(self)
         new._drop_caches()
         new.reference = reference
         if initial_guess is not None:
             new.initial_guess = _initial_guess(initial_guess)
+            new.guess_from = None
+        elif self.reference is not None:
+            # the guess was given near the old start: the exact inverse continues
+            # from there to the new start (FlatReference._guess), so that Newton
+            # stays on the branch the guess chose instead of jumping to the mirror one
+            new.guess_from = getattr(self, "guess_from", None) or self
         new._check_reference()
         return new
 

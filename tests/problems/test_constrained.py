@@ -176,7 +176,9 @@ def test_dependent_constraints_and_outputs_are_refused(crank):
         constrained_assumption(twice)
     fixed = ConstrainedServoProblem(crank.q, crank.M, crank.f, crank.B, sp.Matrix(loop), sp.Matrix([loop[1] + 1]), crank.u, **kw)
     with pytest.raises(AssumptionError, match=r"\[G; S\].*rank 2 < 3.*independent outputs"):
-        servodae.solve(fixed, "flat", dt=0.1)
+        constrained_assumption(fixed)
+    with pytest.raises(AssumptionError, match=r"\[G; S\]"):
+        constrained_forms(fixed)  # what the formulations derive
 
 
 def test_a_path_beyond_the_reach_is_refused(crank):

@@ -23,8 +23,8 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DimensionError, InfeasibleTrajectoryError, ModelError
-from ..symbolic import tidy
-from .base import ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
+from ..symbolic import derivative, tidy
+from .base import GAMMA_ORDER, ProblemBase, _as_symbols, _column, _initial_guess, _params, _real
 from .lagrange import _input_matrix, lagrange_equations
 
 __all__ = ["ConstrainedServoProblem"]
@@ -324,25 +324,24 @@ class ConstrainedServoProblem(ProblemBase):
     def check_feasibility(self) -> None:
         """Check, before solving, that the problem can follow its reference.
 
-        The reference is as smooth as the exact inverse needs, the
-        generalized Assumption 1 holds at generic points of the constraint
-        manifold (:func:`servodae.reductions.constrained_assumption`: ``G``
-        and ``[G; S]`` of full rank), and the path is reachable
-        (:meth:`_check_reach`).
+        The masses at the initial guess, the reference as smooth as the
+        exact inverse needs (the order of its jets in the last round of
+        :func:`servodae.reductions.constrained_forms` when they are derived,
+        else :data:`~servodae.problems.GAMMA_ORDER`), and the path reachable
+        (:meth:`_check_reach`).  The generalized Assumption 1
+        (:func:`servodae.reductions.constrained_assumption`) is checked where
+        the forms are derived.
 
         Raises
         ------
-        TrajectorySmoothnessError, AssumptionError, InfeasibleTrajectoryError
+        ParameterError, TrajectorySmoothnessError, InfeasibleTrajectoryError
         """
-        from ..formulations import formulation
-        from ..reductions.constrained import constrained_assumption
-
         self._check_physical()
         if self.reference is None:
             raise ModelError(f"problem {self.name!r} has no reference trajectory; set one with with_reference()")
-        order = formulation(self, "flat").gamma_order
+        forms = self.__dict__.get("_servo_forms")
+        order = forms[-1].gamma_order if forms else GAMMA_ORDER
         self.reference.require(order, f"the servo constraints of {self.name!r} (relative degree {order}, used by the exact inverse)")
-        constrained_assumption(self)
         self._check_reach()
 
     @property
@@ -423,17 +422,16 @@ class ConstrainedServoProblem(ProblemBase):
         gives no value to multipliers, which the crane's exact form (13)
         eliminates but this form keeps (``no initial value for lambda1``);
         until it does, the start is kept where ``_Reference._guess`` looks
-        for it first (the formulation's ``_newton_guess``, keyed by the
-        initial guess).  :class:`FlatReference` reads this attribute before
-        every first guess.
+        for it first (the flat formulation's ``_newton_guess``, keyed by
+        the initial guess).  :class:`FlatReference` makes that formulation,
+        then reads this attribute before its first guess.
         """
         kept = self.__dict__.get("guess_origin")
         if kept is not None:
             return kept
-        from ..formulations import formulation
-        from ..symbolic import derivative
-
-        form = formulation(self, "flat")
+        form = self.__dict__.get("_formulations", {}).get("flat")  # made by the reference before its first guess
+        if form is None:
+            return None
         key = tuple(sorted((s.name, float(v)) for s, v in self.initial_guess.items()))
         seeded = form.__dict__.get("_newton_guess")
         if seeded is None or seeded[0] != key:

@@ -347,9 +347,7 @@ class ConstrainedServoProblem(ProblemBase):
     @property
     def _feasible_reference(self):
         """What :func:`servodae.solving.solve` checks once per reference and
-        values, for this form: the reference as smooth as the exact inverse
-        needs, and the generalized Assumption 1 at generic points of the
-        constraint manifold (:func:`servodae.reductions.constrained_assumption`).
+        values, for this form: :meth:`check_feasibility`.
 
         The crane checks of :func:`servodae.check_feasibility` (``H_bar``
         (8), cable conditions) are of the crane form; until it dispatches on

@@ -28,8 +28,8 @@ import servodae
 from servodae import ServoProblem, derivative as d, symbol
 from servodae.models import absorber_crane, nmp_chain
 from servodae.problems import lagrange_equations
-from servodae.reference import InternalDynamicsReference, exact_reference
-from servodae.stable import HORIZON_TOL, StableInverse
+from servodae.reference import InternalDynamicsReference, StableInverse, exact_reference
+from servodae.stable import HORIZON_TOL
 
 DEFAULTS = dict(m1=1.0, m2=1.5, k=4.0, d=0.4, alpha=0.5)
 
@@ -279,9 +279,9 @@ def shared_chain():
 )
 def test_time_stepping_over_the_extended_horizon_has_the_declared_orders(shared_chain, method, orders):
     """Backward Euler and Radau IIA on the index-3 form (21) as one boundary-value problem over the
-    extended grid (servodae.stable.time_stepping), against the bounded solution: the orders the
+    extended grid (servodae.stable_stepping.time_stepping), against the bounded solution: the orders the
     integrators declare for an index-3 DAE (positions / velocities / controls: 1, 1, 1 and 5, 3, 2)."""
-    from servodae.stable import time_stepping
+    from servodae.stable_stepping import time_stepping
 
     sols = [time_stepping(shared_chain, method, dt) for dt in (0.1, 0.05)]
     assert all(s.maneuver == (0.0, 5.0) and s.t[0] < -7.0 for s in sols)
@@ -292,7 +292,7 @@ def test_time_stepping_over_the_extended_horizon_has_the_declared_orders(shared_
 
 
 def test_time_stepping_names_the_methods_it_can_discretize(shared_chain):
-    from servodae.stable import time_stepping
+    from servodae.stable_stepping import time_stepping
 
     with pytest.raises(servodae.ModelError, match=r"method 'bdf2' has no boundary-value discretization .* choose one of .*be-minimal"):
         time_stepping(shared_chain, "bdf2", 0.1)

@@ -6,11 +6,13 @@ it (:func:`servodae.solving.solve`).
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ConvergenceError, ModelError, Status
+from .errors import ConvergenceError, ModelError, ParameterError, Status
 from .formulations import formulation
 from .integrators import BlockSolve, IntegrationFailure
 from .integrators.base import check_status
@@ -22,6 +24,7 @@ from .stable import (
     Equilibria,
     classify,
     collocation,
+    format_eigenvalue,
     format_mode,
     hyperbolic_tolerance,
     seconds,
@@ -889,7 +892,7 @@ class StableInverse(InternalDynamicsReference):
         ev, vec = np.linalg.eig(A)
         v = vec[:, int(np.argmin(np.abs(ev - lam)))]
         raise ModelError(
-            f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue {_fmt(lam)} "
+            f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue {format_eigenvalue(lam)} "
             f"at t = {self.eq.times[0]:g} s, mode ({format_mode(self.form.variable_names[: 2 * self.nq], v)}); time "
             "stepping from t0 diverges and its start is not at rest: method 'flat' gives the bounded, non-causal "
             "inverse (stable inversion with pre- and post-actuation), and servodae.stable_stepping.time_stepping(problem, "
@@ -999,8 +1002,6 @@ class StableInverse(InternalDynamicsReference):
         z, _ = self._algebraic(float(mesh[0]), x0[:nq], x0[nq:], ye0[m:].copy(), np.zeros(nq), f.jets([mesh[0]])[0])
         ends[0, :m], ends[0, m:] = x0, z
         return ends[idx]
-
-    NEWTON_ITERATIONS = 30
 
 
 

@@ -13,7 +13,10 @@ equilibrium, after ``tf`` on the stable manifold of the end equilibrium.
 The controls then start before the maneuver (pre-actuation) and go on after
 it (post-actuation).
 
-Here that solution is computed as a two-point boundary-value problem on the
+This module holds the numerics; :class:`servodae.reference.StableInverse`
+is the exact inverse that uses them (:func:`servodae.reference.exact_reference`
+chooses it by :func:`classify`).  Here that solution is computed as a
+two-point boundary-value problem on the
 extended interval ``[t0 - T_pre, tf + T_post]`` (Taylor and Li 2002: the
 whole horizon as one nonlinear system):
 
@@ -37,7 +40,8 @@ whole horizon as one nonlinear system):
   backtracking line search, from the two equilibria.
 
 The same system with another form and tableau is what a time-stepping
-method becomes on such a problem (:func:`time_stepping`, issue 23 item 2):
+method becomes on such a problem
+(:func:`servodae.stable_stepping.time_stepping`, issue 23 item 2):
 backward Euler (one stage, ``c = 1``) or Radau IIA on the index-3 forms
 (``be-minimal``, ``radau-minimal``, ``be-redundant``, ``radau``) or on (13)
 (``be-index1``, ``radau-index1``) over the extended grid, its left end the
@@ -103,19 +107,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from .errors import ConvergenceError, ModelError, ParameterError
-from .reference import InternalDynamicsReference, format_mode
+
+if TYPE_CHECKING:
+    from .reference import InternalDynamicsReference
 
 __all__ = [
     "HORIZON_TOL",
     "HYPERBOLIC_RTOL",
     "Equilibria",
-    "StableInverse",
     "classify",
+    "collocation",
+    "equilibria",
+    "format_eigenvalue",
+    "format_mode",
     "exact_axis_roots",
     "extended_grid",
     "hyperbolic_tolerance",
-    "time_stepping",
 ]
 
 #: Relative deviation from rest left at the ends of the extended horizon.
@@ -188,11 +198,18 @@ class Equilibria:
         return bool(self.unstable(0).size or self.unstable(1).size)
 
 
-def _fmt(lam: complex) -> str:
+def format_mode(names, v: np.ndarray) -> str:
+    """A mode by its largest components, ``"y: 0.12, y_dot: 1"`` (scaled to the largest)."""
+    v = np.asarray(v)
+    v = v / max(np.max(np.abs(v)), 1e-300)
+    return ", ".join(f"{n}: {abs(c):.2g}" for n, c in zip(names, v) if abs(c) > 1e-3)
+
+
+def format_eigenvalue(lam: complex) -> str:
     return f"{lam.real:.4g}{lam.imag:+.4g}j"
 
 
-def equilibria(ref: InternalDynamicsReference) -> Equilibria:
+def equilibria(ref: "InternalDynamicsReference") -> Equilibria:
     """The start and end equilibria of ``ref``'s internal dynamics and their eigenvalues."""
     path = ref.crane.reference
     t0, tf = float(path.t0), float(path.tf)
@@ -211,13 +228,15 @@ def equilibria(ref: InternalDynamicsReference) -> Equilibria:
 NEAR_AXIS = 1e-4
 #: Most mesh steps of one boundary-value problem (the memory of its sparse LU).
 MAX_MESH = 200_000
+#: Newton iterations on the whole horizon.
+NEWTON_ITERATIONS = 30
 
 
 #: Exact decisions for at most this many internal states (the characteristic polynomial's degree).
 EXACT_MAX_STATES = 8
 
 
-def exact_axis_roots(ref: InternalDynamicsReference, t: float, y: np.ndarray) -> int | None:
+def exact_axis_roots(ref: "InternalDynamicsReference", t: float, y: np.ndarray) -> int | None:
     """The number of eigenvalues on the imaginary axis of the internal
     dynamics' linearization at the equilibrium ``y`` (unknowns of (13) at
     rest at ``t``), decided in rational arithmetic.
@@ -283,7 +302,7 @@ def exact_axis_roots(ref: InternalDynamicsReference, t: float, y: np.ndarray) ->
     return len(g.real_roots())  # each real root w is the eigenvalue i w, with its multiplicity
 
 
-def classify(ref: InternalDynamicsReference) -> Equilibria | None:
+def classify(ref: "InternalDynamicsReference") -> Equilibria | None:
     """The equilibria when the stable inverse applies, ``None`` for the causal route.
 
     Raises
@@ -313,9 +332,9 @@ def classify(ref: InternalDynamicsReference) -> Equilibria | None:
                 else f"|Re| <= {eq.tol:.2g} 1/s"
             )
             raise ModelError(
-                f"the internal dynamics of {name!r} have eigenvalue {_fmt(lam)} on the imaginary axis "
+                f"the internal dynamics of {name!r} have eigenvalue {format_eigenvalue(lam)} on the imaginary axis "
                 f"({how}) at the equilibrium at t = {eq.times[end]:g} s and an unstable one "
-                f"({_fmt(eq.unstable(0).tolist()[0] if eq.unstable(0).size else eq.unstable(1)[0])}): causal integration "
+                f"({format_eigenvalue(eq.unstable(0).tolist()[0] if eq.unstable(0).size else eq.unstable(1)[0])}): causal integration "
                 "diverges and stable inversion needs hyperbolic equilibria (no eigenvalue on the imaginary axis); "
                 "add damping to the mode or choose another output"
             )
@@ -326,7 +345,7 @@ def classify(ref: InternalDynamicsReference) -> Equilibria | None:
         when, lam = (eq.times[1], eq.unstable(1)[0]) if nu1 > nu0 else (eq.times[0], eq.unstable(0)[0])
         raise ModelError(
             f"the internal dynamics of {name!r} change phase along the path: {nu0} unstable eigenvalue(s) at "
-            f"t0 = {eq.times[0]:g} s, {nu1} at tf = {eq.times[1]:g} s (eigenvalue {_fmt(lam)} at t = {when:g} s): "
+            f"t0 = {eq.times[0]:g} s, {nu1} at tf = {eq.times[1]:g} s (eigenvalue {format_eigenvalue(lam)} at t = {when:g} s): "
             "neither causal integration nor stable inversion applies; choose a path that keeps the phase"
         )
     return eq
@@ -336,7 +355,7 @@ def _guess_key(problem) -> tuple:
     return tuple(sorted((s.name, float(v)) for s, v in problem.initial_guess.items()))
 
 
-def _seconds(problem, attr: str):
+def seconds(problem, attr: str):
     v = getattr(problem, attr, None)
     if v is None:
         return None
@@ -346,203 +365,6 @@ def _seconds(problem, attr: str):
             "non-negative number, or delete it to take the horizon from the eigenvalues"
         )
     return float(v)
-
-
-class StableInverse(InternalDynamicsReference):
-    """The bounded, non-causal exact inverse of a non-minimum-phase problem
-    (see the module docstring).
-
-    :meth:`solve` on a solution's grid (equidistant, starting at ``t0``:
-    what :func:`servodae.solve` asks for) returns the grid extended by whole
-    steps to ``[t0 - T_pre, tf + T_post]`` (:meth:`horizon`), which the
-    :class:`~servodae.Solution` then covers; on any other times, and when
-    the reference is called (``ref(t)``, :func:`servodae.flat_solution`,
-    ``Solution.reference()``), the values at exactly the times asked for,
-    computed on a mesh through them over the whole horizon.  Time stepping from ``t0`` is refused (:meth:`start`): the
-    internal dynamics are unstable, and the start of the maneuver is not at
-    rest.
-
-    Parameters
-    ----------
-    problem : CraneProblem or ServoProblem
-    eq : Equilibria
-        From :func:`classify`.
-    """
-
-    def __init__(self, problem, eq: Equilibria, initial: dict | None = None):
-        super().__init__(problem, initial)
-        self.eq = eq
-
-    # -- the horizon -------------------------------------------------------------------
-    def horizon(self) -> tuple[float, float]:
-        """``(T_pre, T_post)`` in s: the problem's ``pre_actuation`` and
-        ``post_actuation`` if set, else from the decay rates with
-        ``problem.stable_tol`` (default :data:`HORIZON_TOL`)."""
-        tol = getattr(self.crane, "stable_tol", None)
-        if tol is None:
-            tol = HORIZON_TOL
-        if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < 1:
-            raise ParameterError(f"stable_tol = {tol!r} of {self.crane.name!r} must be a number in (0, 1), e.g. 1e-8")
-        cut = math.log(1.0 / tol)
-        pre, post = _seconds(self.crane, "pre_actuation"), _seconds(self.crane, "post_actuation")
-        if pre is None:
-            rates = self.eq.unstable(0).real
-            pre = cut / float(np.min(rates)) if rates.size else 0.0
-        if post is None:
-            rates = -self.eq.stable(1).real
-            post = cut / float(np.min(rates)) if rates.size else 0.0
-        return pre, post
-
-    def _check_size(self, steps: float, a: float, b: float) -> None:
-        """Refuse a boundary-value problem of more than :data:`MAX_MESH` steps, naming the horizon."""
-        if steps > MAX_MESH:
-            pre, post = self.horizon()
-            slow = min(np.abs(np.concatenate([self.eq.unstable(0), self.eq.stable(1)]).real), default=float("nan"))
-            raise ModelError(
-                f"the stable inverse of {self.crane.name!r} needs about {steps:.3g} steps on "
-                f"[{a:.6g}, {b:.6g}] s (more than {MAX_MESH}): its slowest decay rate is {slow:.3g} 1/s "
-                f"(T_pre = {pre:.4g} s, T_post = {post:.4g} s); set problem.pre_actuation and post_actuation (s), "
-                "a larger problem.stable_tol, fewer problem.stable_steps or a larger dt"
-            )
-
-    def _grid(self, t: np.ndarray) -> np.ndarray:
-        """The output times: a solution's grid extended by whole steps, else ``t``."""
-        path = self.crane.reference
-        span = path.tf - path.t0
-        d = np.diff(t)
-        if t.size < 2 or abs(t[0] - path.t0) > 1e-9 * span or not np.all(np.abs(d - d[0]) <= 1e-9 * d[0]):
-            return t
-        dt = float(d[0])
-        pre, post = self.horizon()
-        self._check_size((pre + post) / dt + t.size, path.t0 - pre, path.tf + post)
-        n_pre = int(math.ceil(pre / dt - 1e-9))
-        left = path.t0 - dt * np.arange(n_pre, 0, -1)
-        right = np.empty(0)
-        if t[-1] >= path.tf - 1e-9 * span:
-            n_post = int(math.ceil((path.tf + post - t[-1]) / dt - 1e-9))
-            right = t[-1] + dt * np.arange(1, max(n_post, 0) + 1)
-        return np.concatenate([left, t, right])
-
-    # -- the reference interface -------------------------------------------------------
-    def start(self, form, t0: float) -> np.ndarray:
-        """Refused: time stepping from ``t0`` integrates unstable internal dynamics causally."""
-        lam = self.eq.unstable(0)[0]
-        A = self.eq.matrices[0]
-        ev, vec = np.linalg.eig(A)
-        v = vec[:, int(np.argmin(np.abs(ev - lam)))]
-        raise ModelError(
-            f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue {_fmt(lam)} "
-            f"at t = {self.eq.times[0]:g} s, mode ({format_mode(self.form.variable_names[: 2 * self.nq], v)}); time "
-            "stepping from t0 diverges and its start is not at rest: method 'flat' gives the bounded, non-causal "
-            "inverse (stable inversion with pre- and post-actuation), and servodae.stable.time_stepping(problem, "
-            "method, dt) the method's discretization over the extended horizon with its boundary conditions"
-        )
-
-    def __call__(self, t) -> dict[str, np.ndarray]:
-        """All quantities by name at exactly the times ``t`` (never extended)."""
-        t, Y, gam = self.solve(t, extend=False)
-        out = self.form.named(Y, gam)
-        out["t"] = t
-        return out
-
-    def solve(self, t, extend: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Unknowns of (13) of the bounded solution: ``(times, Y, gam)``; with
-        ``extend``, on the extended grid for a solution's grid (see the class
-        docstring)."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if self.initial:
-            raise ModelError(
-                f"initial values {sorted(self.initial)} of the internal states of {self.crane.name!r} cannot be given: "
-                "for a non-minimum-phase problem the boundary conditions of the stable inverse fix them; drop them"
-            )
-        if t.size > 1 and not np.all(np.diff(t) > 0):
-            ts, inverse = np.unique(t, return_inverse=True)
-            _, Ys, _ = self.solve(ts, extend=False)
-            return t, Ys[inverse], self.form.jets(t)
-        out = self._grid(t) if extend else t
-        memo = self.crane.cache("_internal_solutions", dict)
-        key = ("stable-bvp", tuple(self.crane.param_values()), id(self.crane.reference), self.horizon(), self._step(), out.tobytes())
-        if key not in memo:
-            Y = self._bvp(out)
-            while len(memo) >= 4 * self.MEMO_ENTRIES:  # a few solutions kept, as the causal reference does
-                memo.pop(next(iter(memo)))
-            memo[key] = Y
-        if out is not t:  # the grid the Solution of this solve takes (extended_grid)
-            memo[("stable-grid", t.tobytes())] = (out, (float(self.crane.reference.t0), float(self.crane.reference.tf)))
-        Y = memo[key]
-        return out, Y.copy(), self.form.jets(out)
-
-    # -- the boundary-value problem ----------------------------------------------------
-    def _step(self) -> float:
-        """The longest Radau step: ``(tf - t0) / problem.stable_steps`` if set, else
-        ``min((tf - t0) / BVP_STEPS, BVP_RATE / max |lambda|)``."""
-        path = self.crane.reference
-        span = path.tf - path.t0
-        steps = getattr(self.crane, "stable_steps", None)
-        if steps is not None:
-            if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or steps < 1:
-                raise ParameterError(
-                    f"stable_steps = {steps!r} of {self.crane.name!r} must be a whole number of Radau steps per "
-                    f"maneuver >= 1 (default: {BVP_STEPS}, or more for fast internal dynamics); delete it for the default"
-                )
-            return span / int(steps)
-        ev = np.concatenate(self.eq.eigenvalues)
-        return min(span / BVP_STEPS, BVP_RATE / max(float(np.max(np.abs(ev))), 1e-300))
-
-    def _mesh(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The Radau mesh over the horizon through every output time; the output's indices in it."""
-        path = self.crane.reference
-        pre, post = self.horizon()
-        a, b = min(path.t0 - pre, out[0]), max(path.tf + post, out[-1])
-        h = self._step()
-        self._check_size((b - a) / h + out.size, a, b)
-        knots = np.unique(np.concatenate([[a], out, [b]]))
-        pieces = [knots[:1]]
-        for lo, hi in zip(knots[:-1], knots[1:]):
-            m = max(1, int(math.ceil((hi - lo) / h - 1e-9)))
-            pieces.append(lo + (hi - lo) * np.arange(1, m + 1) / m)
-            pieces[-1][-1] = hi
-        mesh = np.concatenate(pieces)
-        return mesh, np.searchsorted(mesh, out)
-
-    def _boundary(self):
-        """The boundary conditions in the internal states ``x = (q, q_dot)``:
-        ``x(left) = x_0 + Zu c`` (``Zu``: the unstable invariant subspace of
-        the start equilibrium, from the ordered real Schur form, ``c`` free),
-        ``R (x(right) - x_1) = 0`` (``R``: the rows orthogonal to the stable
-        invariant subspace of the end equilibrium)."""
-        from scipy.linalg import schur
-
-        m = 2 * self.nq
-        Z0 = schur(self.eq.matrices[0], output="real", sort=lambda x, y=0.0: x > 0)[1]
-        Z1 = schur(self.eq.matrices[1], output="real", sort=lambda x, y=0.0: x < 0)[1]
-        nu, ns = self.eq.unstable(0).size, self.eq.stable(1).size
-        return Z0[:, :nu], self.eq.states[0][:m], Z1[:, ns:].T, self.eq.states[1][:m]
-
-    def _bvp(self, out: np.ndarray) -> np.ndarray:
-        from .integrators import RadauIIA
-
-        f, nq = self.form, self.nq
-        m = 2 * nq
-        mesh, idx = self._mesh(out)
-        Zu, xe0, R, xe1 = self._boundary()
-        ye0, ye1 = self.eq.states
-
-        def left(cvec):
-            return xe0 + Zu @ cvec, Zu
-
-        ts = (mesh[:-1, None] + RadauIIA.c[None, :] * np.diff(mesh)[:, None]).ravel()
-        w = np.clip((ts - self.eq.times[0]) / max(self.eq.times[1] - self.eq.times[0], 1e-300), 0.0, 1.0)[:, None]
-        guess = (1 - w) * ye0[None, :] + w * ye1[None, :]
-        c, Y = collocation(self, f, RadauIIA.c, RadauIIA.W, mesh, left, np.zeros(Zu.shape[1]), np.arange(m), R, xe1, guess)
-        ends = np.empty((mesh.size, f.n))
-        ends[1:] = Y[RadauIIA.c.size - 1 :: RadauIIA.c.size]
-        x0 = left(c)[0]
-        z, _ = self._algebraic(float(mesh[0]), x0[:nq], x0[nq:], ye0[m:].copy(), np.zeros(nq), f.jets([mesh[0]])[0])
-        ends[0, :m], ends[0, m:] = x0, z
-        return ends[idx]
-
-    NEWTON_ITERATIONS = 30
 
 
 def collocation(ref, form, c, W, mesh, left, c0, right_cols, R, x_right, guess):
@@ -636,7 +458,7 @@ def collocation(ref, form, c, W, mesh, left, c0, right_cols, R, x_right, guess):
     U = np.concatenate([np.asarray(c0, dtype=float), np.asarray(guess, dtype=float).ravel()])
     Fv, dx0 = evaluate(U)
     norm = np.max(np.abs(Fv))
-    for _ in range(StableInverse.NEWTON_ITERATIONS):
+    for _ in range(NEWTON_ITERATIONS):
         try:
             step = splu(jacobian(dx0)).solve(-Fv)
         except RuntimeError:
@@ -661,140 +483,6 @@ def collocation(ref, form, c, W, mesh, left, c0, right_cols, R, x_right, guess):
         f"(largest residual {norm:.3g} at t = {ts[b]:.6g} s); check the trajectory's feasibility or set a "
         "shorter pre_actuation/post_actuation"
     )
-
-
-#: Integrators whose discretization :func:`time_stepping` sets up over the extended horizon.
-TABLEAUS = {"be": "backward Euler", "radau": "3-stage Radau IIA"}
-
-
-def _tableau(integrator: str):
-    from .integrators import RadauIIA
-
-    if integrator == "be":
-        return np.array([1.0]), np.array([[1.0]])
-    return RadauIIA.c, RadauIIA.W
-
-
-def _converter(problem, flat, form):
-    """Unknowns of (13) (``(T, n)``, with their jets) -> unknowns of ``form``: the consistent
-    start of :meth:`~servodae.reference._Reference.start` at every row."""
-    from .reference import _selection, state_from
-
-    cols = _selection(problem, flat, form)
-    a3 = 3 * problem.a
-
-    def convert(Y1: np.ndarray, gam: np.ndarray) -> np.ndarray:
-        vals = flat.named(Y1, gam)
-        if cols is None:
-            return np.array([form.y_from_state(state_from(problem, vals, gam[k, :a3], k)) for k in range(Y1.shape[0])])
-        names, idx = cols
-        return np.concatenate([np.column_stack([vals[n] for n in names]), gam[:, :a3]], axis=1)[:, idx]
-
-    return convert
-
-
-def time_stepping(problem, method: str, dt: float):
-    """A time-stepping method's discretization of the stable inverse:
-    ``method``'s form (the index-3 forms of ``be-minimal``, ``be-redundant``,
-    ``radau-minimal``, ``radau``, or the index-1 form of ``be-index1``,
-    ``radau-index1``) discretized by its integrator (backward Euler or Radau
-    IIA) on the extended grid of step ``dt`` as one sparse nonlinear system
-    with the boundary conditions of the stable inverse (Taylor and Li's
-    route), instead of stepping from ``t0``.
-
-    The left end is the consistent state of the form at ``t0 - T_pre`` made
-    from an internal state ``x_0 + Zu c`` (only the unstable directions
-    free); the right end has no component along the unstable subspace of
-    the end equilibrium.  Errors are measured against the bounded solution
-    (``Solution.errors()``).
-
-    Returns
-    -------
-    Solution
-        On the extended grid, ``maneuver`` set.
-
-    Raises
-    ------
-    ModelError
-        If ``problem`` is not non-minimum phase (use :func:`servodae.solve`),
-        or ``method``'s integrator is not one of :data:`TABLEAUS`.
-    """
-    from .solving import METHOD_SPECS, time_grid
-
-    if method not in METHOD_SPECS:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
-    spec = METHOD_SPECS[method]
-    return time_stepping_on(problem, spec.integrator, spec.form, time_grid(problem.reference, dt), method)
-
-
-def time_stepping_on(problem, integrator, form, t: np.ndarray, method: str | None = None):
-    """:func:`time_stepping` of an integrator (name or instance) on a form
-    (name or formulation) for the grid ``t`` of a solve (extended here):
-    what :func:`servodae.solving._integrate_on` would call for a
-    :class:`StableInverse`."""
-    from .formulations import formulation
-    from .integrators import get_integrator
-    from .reference import exact_reference
-    from .solution import Solution
-    from .solving import METHOD_SPECS
-
-    from .integrators import INTEGRATORS
-
-    if isinstance(integrator, str):
-        key = integrator
-    else:  # an instance: the registry's key of its class (BDF and the block solve have none here)
-        key = next((k for k in TABLEAUS if type(integrator) is INTEGRATORS.get(k)), None)
-    if key not in TABLEAUS:
-        ok = [k for k, v in METHOD_SPECS.items() if v.integrator in TABLEAUS]
-        raise ModelError(
-            f"method {method or key!r} has no boundary-value discretization for the stable inverse of "
-            f"{problem.name!r}; choose one of {', '.join(ok)}, or 'flat'"
-        )
-    ref = exact_reference(problem)
-    if not isinstance(ref, StableInverse):
-        raise ModelError(f"{problem.name!r} is not non-minimum phase: its time stepping starts at t0 (servodae.solve)")
-    out = ref._grid(np.asarray(t, dtype=float))
-    form = formulation(problem, form) if isinstance(form, str) else form
-    spec_integrator = key
-    flat, nq = ref.form, ref.nq
-    m1 = 2 * nq
-    convert = _converter(problem, flat, form)
-    names = form.variable_names
-    missing = [v for v in flat.variable_names[:m1] if v not in names]
-    if missing:
-        raise ModelError(f"{problem.name!r}: the internal states {missing} are not unknowns of the form {form.name!r}")
-    right_cols = np.array([names.index(v) for v in flat.variable_names[:m1]])
-    m3 = form.kernels.module.ND if hasattr(form.kernels.module, "ND") else 2 * form.nq
-    Zu, xe0, R, xe1 = ref._boundary()
-    ta = float(out[0])
-    gam_a = form.jets([ta])
-    z0 = ref.eq.states[0][m1:].copy()
-
-    def start(cvec):
-        x = xe0 + Zu @ cvec
-        z, _ = ref._algebraic(ta, x[:nq], x[nq:], z0, np.zeros(nq), gam_a[0])
-        return convert(np.concatenate([x, z])[None, :], gam_a)[0]
-
-    def left(cvec):
-        y = start(cvec)
-        D = np.empty((m3, cvec.size))
-        for k in range(cvec.size):  # forward differences: c is of the size of the cut-off
-            e = np.zeros(cvec.size)
-            e[k] = 1e-6 * max(1.0, float(np.max(np.abs(xe0))))
-            D[:, k] = (start(cvec + e)[:m3] - y[:m3]) / e[k]
-        return y[:m3], D
-
-    c, W = _tableau(spec_integrator)
-    # Newton from the bounded solution on the grid (the one errors() compares with), linear in each step
-    Yg = convert(ref.solve(out, extend=False)[1], form.jets(out))
-    guess = ((1 - c)[None, :, None] * Yg[:-1, None, :] + c[None, :, None] * Yg[1:, None, :]).reshape(-1, form.n)
-    cvec, Y = collocation(ref, form, c, W, out, left, np.zeros(Zu.shape[1]), right_cols, R, xe1, guess)
-    Yout = np.empty((out.size, form.n))
-    Yout[0] = start(cvec)
-    Yout[1:] = Y[c.size - 1 :: c.size]
-    sol = Solution(out, form.named(Yout, form.jets(out)), problem, form, get_integrator(spec_integrator), None, exact=ref)
-    sol.maneuver = (float(problem.reference.t0), float(problem.reference.tf))
-    return sol
 
 
 def extended_grid(problem, t: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:

@@ -328,3 +328,22 @@ def test_four_bar_through_from_mechanics(four_bar):
     assert servodae.verify(exact).max_deviation < 1e-6
     fitted, errs = _order(four_bar, "be-constrained", [0.02, 0.01, 0.005], "tau")
     assert abs(fitted - 1.0) < 0.1, errs
+
+
+def test_problems_that_differ_only_in_their_outputs_do_not_share_compiled_forms():
+    """A mass on a rod in Cartesian coordinates, the same name and blocks, two outputs:
+    each exact inverse follows its own output (the disk cache's key covers the outputs)."""
+    x, y = symbol("x"), symbol("y")
+
+    def make(out):
+        return ConstrainedServoProblem.from_energies(
+            [x, y], (d(x) ** 2 + d(y) ** 2) / 2, 9.81 * y, constraints=[(x**2 + y**2 - 1) / 2], outputs=[out],
+            controls=["F"], generalized_forces=["F", 0], reference=servodae.rest_to_rest([-0.8], [-0.6], 0.0, 1.0),
+            initial_guess={"x": 0.6, "y": -0.8}, name="rod_outputs", gamma=["y_d"],
+        )
+
+    first, second = make(y), make(y - x / 10 + sp.Rational(3, 50))
+    for prob in (first, second):
+        sol = servodae.solve(prob, "flat", dt=0.1)
+        out = prob.output_values(sol)["s1" if prob is second else "y"]
+        assert np.max(np.abs(out - prob.reference.jets(sol.t, 0)[:, 0])) < 1e-12

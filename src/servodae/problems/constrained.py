@@ -259,8 +259,13 @@ class ConstrainedServoProblem(ProblemBase):
 
     @property
     def B1(self) -> sp.Matrix:
-        """``B`` (the name the cache keys read)."""
-        return self.B
+        """``[B | s]``, shape (a, n + 1): what the disk cache's key
+        (:func:`servodae.symbolic.store.model_key`) reads of a problem that is
+        not in minimal coordinates, with the outputs, which it reads of no
+        other block: without them two problems that differ only in their
+        outputs would share compiled forms (measured: the exact inverse of
+        ``s = y - x/10 + 0.06`` came back as that of ``s = y``)."""
+        return sp.Matrix.hstack(self.B, self.s)
 
     # -- the vocabulary of ProblemBase ---------------------------------------------------
     @property

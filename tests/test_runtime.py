@@ -46,8 +46,8 @@ SCRIPT = textwrap.dedent(
 
     warnings.simplefilter("ignore")
     out = {}
-    # every catalogue model with its default method, and each loop on a crane and a servo problem
-    cases = [(name, None, 0.05) for name in models.CATALOGUE] + [
+    # the catalogue models asked for with their default method, and each loop on a crane and a servo problem
+    cases = [(name, None, 0.05) for name in sys.argv[2].split(",")] + [
         ("planar", "bdf3", 0.05),
         ("planar", "radau", 0.1),
         ("rotary", "flat", 0.05),
@@ -99,10 +99,17 @@ SCRIPT = textwrap.dedent(
 META = ("kernels", "numba imported")
 
 
-def _run(tmp_path, backend: str) -> dict:
+#: Models whose Numba kernels take a minute each to compile on an empty
+#: cache (the double pendulum's exact inverse: 52 s; a rope of three
+#: segments: 72 s): compared in the slow run (``pytest -m slow``).
+SLOW_MODELS = ("double_pendulum", "rope")
+QUICK_MODELS = tuple(m for m in models.CATALOGUE if m not in SLOW_MODELS)
+
+
+def _run(tmp_path, backend: str, names) -> dict:
     target = tmp_path / f"{backend}.npz"
     env = dict(os.environ, SERVODAE_KERNELS=backend)
-    res = subprocess.run([sys.executable, "-c", SCRIPT, str(target)], capture_output=True, text=True, env=env, timeout=1800)
+    res = subprocess.run([sys.executable, "-c", SCRIPT, str(target), ",".join(names)], capture_output=True, text=True, env=env, timeout=1800)
     assert res.returncode == 0, res.stderr[-3000:]
     with np.load(target) as z:
         return dict(z)
@@ -111,7 +118,21 @@ def _run(tmp_path, backend: str) -> dict:
 @pytest.fixture(scope="module")
 def both(tmp_path_factory):
     d = tmp_path_factory.mktemp("runtime")
-    return _run(d, "c"), _run(d, "numba")
+    return _run(d, "c", QUICK_MODELS), _run(d, "numba", QUICK_MODELS)
+
+
+def _agree(c, nb, names) -> None:
+    assert nb["kernels"].tolist() == ["Numba"] and nb["numba imported"].all()
+    keys = sorted(k for k in c if k not in META)
+    assert keys == sorted(k for k in nb if k not in META)
+    solved = {k.split("/")[0] for k in keys if k.endswith("/None/newton") or k.endswith("/None/t")}
+    refused = {k.split("/")[0] for k in keys if k.endswith("/None/refused")}
+    assert solved | refused == set(names)
+    assert len(solved) >= len(names) - 1, refused  # a set share solves: the test cannot pass by refusing
+    assert len([k for k in keys if k.endswith("/newton")]) >= len(solved) + 3  # the time-stepping cases ran
+    different = [k for k in keys if not np.array_equal(c[k], nb[k], equal_nan=True) if c[k].dtype.kind == "f"]
+    different += [k for k in keys if c[k].dtype.kind != "f" and not (c[k] == nb[k]).all()]
+    assert not different, [(k, c[k], nb[k]) for k in different[:5]]
 
 
 def test_the_c_kernels_are_used_and_numba_is_never_imported(both):
@@ -120,19 +141,13 @@ def test_the_c_kernels_are_used_and_numba_is_never_imported(both):
     assert not c["numba imported"].any()
 
 
-def test_the_c_and_numba_kernels_give_the_same_numbers_bit_for_bit_on_every_catalogue_model(both):
-    c, nb = both
-    assert nb["kernels"].tolist() == ["Numba"] and nb["numba imported"].all()
-    keys = sorted(k for k in c if k not in META)
-    assert keys == sorted(k for k in nb if k not in META)
-    solved = {k.split("/")[0] for k in keys if k.endswith("/None/newton") or k.endswith("/None/t")}
-    refused = {k.split("/")[0] for k in keys if k.endswith("/None/refused")}
-    assert solved | refused == set(models.CATALOGUE)
-    assert len(solved) >= len(models.CATALOGUE) - 1, refused  # a set share solves: the test cannot pass by refusing
-    assert len([k for k in keys if k.endswith("/newton")]) >= len(solved) + 3  # the time-stepping cases ran
-    different = [k for k in keys if not np.array_equal(c[k], nb[k], equal_nan=True) if c[k].dtype.kind == "f"]
-    different += [k for k in keys if c[k].dtype.kind != "f" and not (c[k] == nb[k]).all()]
-    assert not different, [(k, c[k], nb[k]) for k in different[:5]]
+def test_the_c_and_numba_kernels_give_the_same_numbers_bit_for_bit_on_the_catalogue_models(both):
+    _agree(*both, QUICK_MODELS)
+
+
+@pytest.mark.slow
+def test_the_c_and_numba_kernels_agree_on_the_largest_models(tmp_path):
+    _agree(_run(tmp_path, "c", SLOW_MODELS), _run(tmp_path, "numba", SLOW_MODELS), SLOW_MODELS)
 
 
 def test_the_failures_are_reported_alike(both):

@@ -71,10 +71,9 @@ class Status(enum.IntEnum):
     step, ``info[2]``: the equation with the largest residual, ``info[3]``:
     the failed condition; ``finfo[0]``: the residual norm).
 
-    The one table of the codes: the C loops get them as ``#define
-    STATUS_<NAME>`` lines generated from it and the Numba loops as module
-    constants read from it (:mod:`servodae.codegen.runtime`,
-    :mod:`servodae.codegen.loops`).  Each member has one message in
+    The one table of the codes: the loops of ``runtime.c`` get them as
+    ``#define STATUS_<NAME>`` lines generated from it
+    (:mod:`servodae.codegen.runtime`).  Each member has one message in
     :data:`MESSAGES`, filled in by :meth:`message` in one place,
     :func:`servodae.integrators.base.check_status` (as scipy's ``MESSAGES``
     table and diffrax's ``RESULTS`` do).

@@ -32,7 +32,7 @@ size at which Newton fails, a damaged plan) sends the command down the full
 path, which says what is wrong as before.  ``SERVODAE_PLANS=0`` turns plans
 off.
 
-Nothing here imports SymPy (or Numba, with the kernels and loops in C).
+Nothing here imports SymPy (or Numba, with the C kernels).
 """
 
 from __future__ import annotations

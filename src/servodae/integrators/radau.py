@@ -6,7 +6,7 @@ Lubich & Roche, *The Numerical Solution of DAE Systems by Runge-Kutta
 Methods*, LNM 1409, 1989; Hairer & Wanner II, Sect. VII.4).  On the
 unreduced index-5 form it does not converge in the controls (seed Sect. 2).
 The stage equations are solved by Newton's method in the compiled loop
-``radau_run`` (:mod:`.rk`, :mod:`servodae.codegen.loops`).
+``radau_run`` (:mod:`.rk`, :mod:`servodae.codegen.runtime`).
 """
 
 from __future__ import annotations

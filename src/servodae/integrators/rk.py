@@ -2,7 +2,7 @@
 
 A subclass of :class:`RungeKutta` sets the tableau ``A`` (invertible) and
 the nodes ``c``, its ``name`` and its ``orders``; the compiled loop
-``radau_run`` (:mod:`servodae.codegen.loops`) solves the stage equations
+``radau_run`` (:mod:`servodae.codegen.runtime`) solves the stage equations
 
 .. math::
 

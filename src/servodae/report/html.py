@@ -902,14 +902,11 @@ def reproduce(out="report", *, quick: bool = False, progress: bool = True, strea
         from ..codegen import kernels, loader
 
         cc = kernels.c_compiler()
-        backend = f"generated C compiled by {cc}" if cc and loader.C_BUILD_ERROR is None else "Numba" + (
-            f" (the C build failed: {loader.C_BUILD_ERROR})" if loader.C_BUILD_ERROR else " (no C compiler)"
-        )
-        from ..codegen import runtime
-
-        lib = runtime.runtime()
-        loops = "in C" if lib is not None else "in Numba" + (f" (the C build failed: {runtime.RUNTIME_ERROR})" if runtime.RUNTIME_ERROR else "")
-        cold = f"compiled kernels ({backend}) cached in {kernels.cache_dir()}; time loops {loops}."
+        if loader.kernel_backend() == "c" and loader.C_BUILD_ERROR is None:
+            backend = f"generated C compiled by {cc}"
+        else:
+            backend = "Numba" + (f" (the C build failed: {loader.C_BUILD_ERROR})" if loader.C_BUILD_ERROR else " (SERVODAE_KERNELS=numba)")
+        cold = f"compiled kernels ({backend}) cached in {kernels.cache_dir()}; time loops in C (codegen/runtime.c)."
         builder.write_html(time.perf_counter() - t_start, cold)
         bar.finish(f"done in {time.perf_counter() - t_start:.1f} s: {out / 'index.html'}")
     return out / "index.html", time.perf_counter() - t_start

@@ -333,3 +333,11 @@ def test_a_horizon_too_long_for_the_mesh_is_refused_naming_the_fix():
     prob.pre_actuation = 1e5
     with pytest.raises(servodae.ModelError, match=r"needs about 1e\+07 steps on \[-100000, 13.95\d*\] s .*T_pre = 1e\+05 s.*set problem.pre_actuation"):
         servodae.solve(prob, "flat", dt=0.01)
+
+
+def test_times_closer_than_round_off_are_one_mesh_point(chain_solution):
+    """servodae.verify asks the exact inverse for 0 and 5e-324 s: one mesh point, not a step of 5e-324 s."""
+    prob = chain_solution.problem
+    vals = exact_reference(prob)(np.array([0.0, 5e-324, 1.0]))
+    i = int(np.searchsorted(chain_solution.t, 1.0 - 1e-9))
+    assert vals["F"][0] == vals["F"][1] and vals["F"][2] == pytest.approx(chain_solution["F"][i], rel=1e-9)

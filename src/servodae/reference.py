@@ -958,13 +958,16 @@ class StableInverse(InternalDynamicsReference):
         h = self._step()
         self._check_size((b - a) / h + out.size, a, b)
         knots = np.unique(np.concatenate([[a], out, [b]]))
+        # times closer than round-off are one mesh point (verify asks for 0 and 5e-324 s: a step of 5e-324 s)
+        tiny = 1e-12 * max(b - a, 1.0)
+        knots = knots[np.concatenate([[True], np.diff(knots) > tiny])]
         pieces = [knots[:1]]
         for lo, hi in zip(knots[:-1], knots[1:]):
             m = max(1, int(math.ceil((hi - lo) / h - 1e-9)))
             pieces.append(lo + (hi - lo) * np.arange(1, m + 1) / m)
             pieces[-1][-1] = hi
         mesh = np.concatenate(pieces)
-        return mesh, np.searchsorted(mesh, out)
+        return mesh, np.searchsorted(mesh, out - tiny)
 
     def _boundary(self):
         """The boundary conditions in the internal states ``x = (q, q_dot)``:

@@ -788,6 +788,16 @@ def _warn_deviation(crane, check, args, sol=None) -> None:
         units = {crane.units.get(n, "") for n in crane.output_names}  # the outputs' one unit, if they share one
         unit_ = f" {units.pop()}" if len(units) == 1 and "" not in units else ""
         order = int(getattr(getattr(sol, "method", None), "orders", {}).get("index3", 0) or 0)
+        if getattr(sol, "maneuver", None) is not None:  # a stable inverse: open loop diverges, expectedly
+            warnings.warn(
+                f"the forward simulation with these controls leaves the path by {check.max_deviation:.3g}{unit_}: "
+                "the internal dynamics are unstable (non-minimum phase), so an open-loop simulation of the "
+                "non-causal controls diverges from any small error like exp(lambda t) over the extended grid; "
+                "this is expected, not an error of the controls; only a stabilizing feedback about the computed "
+                "path follows it",
+                stacklevel=2,
+            )
+            return
         if order >= 1:
             gain = 10**order
             why = (

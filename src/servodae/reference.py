@@ -1,7 +1,10 @@
 """The exact inverse ("REF"): the flat index-1 form (13a)-(13d) solved
 pointwise along the time grid by the block solve, with continuation from
 ``t0``; every time-stepping method takes its consistent initial values from
-it (:func:`servodae.solving.solve`).
+it (:func:`servodae.solving.solve`).  A problem whose index-1 form keeps
+internal dynamics gets :class:`InternalDynamicsReference` (integrated from
+rest at ``t0``) or, non-minimum phase, :class:`StableInverse` (the bounded,
+non-causal solution; :func:`exact_reference` chooses).
 """
 
 from __future__ import annotations
@@ -805,8 +808,11 @@ class InternalDynamicsReference(_Reference):
 
 
 class StableInverse(InternalDynamicsReference):
-    """The bounded, non-causal exact inverse of a non-minimum-phase problem
-    (see the module docstring).
+    """The bounded, non-causal exact inverse of a non-minimum-phase problem:
+    the index-1 form (13) as one boundary-value problem on ``[t0 - T_pre,
+    tf + T_post]``, by the Radau IIA collocation of :mod:`servodae.stable`
+    (its module docstring states the method, the boundary conditions and
+    the horizon).
 
     :meth:`solve` on a solution's grid (equidistant, starting at ``t0``:
     what :func:`servodae.solve` asks for) returns the grid extended by whole
@@ -814,9 +820,10 @@ class StableInverse(InternalDynamicsReference):
     :class:`~servodae.Solution` then covers; on any other times, and when
     the reference is called (``ref(t)``, :func:`servodae.flat_solution`,
     ``Solution.reference()``), the values at exactly the times asked for,
-    computed on a mesh through them over the whole horizon.  Time stepping from ``t0`` is refused (:meth:`start`): the
-    internal dynamics are unstable, and the start of the maneuver is not at
-    rest.
+    computed on a mesh through them over the whole horizon.  Time stepping
+    from ``t0`` is refused (:meth:`start`): the internal dynamics are
+    unstable, and the start of the maneuver is not at rest
+    (:mod:`servodae.stable_stepping` discretizes it over the horizon).
 
     Parameters
     ----------

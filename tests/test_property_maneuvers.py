@@ -42,12 +42,19 @@ def closed_form(path, t):
     return {"s": s, "l": np.hypot(x - s, z), "F_t": M_T * s2 - c * (x - s), "cable": b}
 
 
+#: Outcomes of the property tests above the share test (a property test
+#: that passes by refusing every case proves nothing).
+OUTCOMES: dict = {"solved": 0, "refused": 0}
+
+
 def _outcome(crane, method, dt, exact_path, tol):
     """Solve; a package error is a valid outcome, anything else must match."""
     try:
         sol = servodae.solve(crane, method, dt=dt)
     except ServoDAEError:
+        OUTCOMES["refused"] += 1
         return "refused"
+    OUTCOMES["solved"] += 1
     ref = closed_form(exact_path, sol.t)
     assert np.all(ref["cable"] > 0), "a maneuver with a slack cable was solved"
     F_t = sol["F_t"]
@@ -109,3 +116,13 @@ def test_sampled_references(dx, dz, tf, count, noise):
     crane = base.with_reference(path)
     # each derivative within 1 % of its peak: the trolley force within a few %
     _outcome(crane, "flat", tf / 400, base.reference, 5e-2)
+
+
+def test_a_share_of_the_maneuvers_solves():
+    """Runs after the property tests of this module (pytest keeps the file's
+    order): at least a third of their cases solved and matched the closed
+    form, so they did not pass by refusing."""
+    total = OUTCOMES["solved"] + OUTCOMES["refused"]
+    if total < 10:
+        pytest.skip("the property tests of this module did not run before this one")
+    assert OUTCOMES["solved"] >= total / 3, OUTCOMES

@@ -24,7 +24,8 @@ each n's kernels new):
 * verify m    -- the forward check (quintic controls into (1a) in the angles)
 
 and the growth exponent of each column, fitted in n by least squares on
-log-log scale (n = 2 .. N: n = 1 carries fixed costs).
+log-log scale (n = 2 .. N: n = 1 carries fixed costs).  Then the controls of
+one heavy rope lumped into n masses, converging as n grows (:func:`converge`).
 
     python bench/rope_scaling.py [N]          # N = 8 by default
 """
@@ -148,5 +149,31 @@ def main() -> None:
     print("rope_scaling: " + " ".join(f"n{r['n']}_reduce_codegen_solve_s={t:.1f}" for r, t in zip(rows, total)))
 
 
+def converge(ns=(1, 2, 3, 4, 6), Lc=2.0, M=100.0, tf=5.0) -> None:
+    """Controls converging as n grows: one uniform heavy rope (length ``Lc``
+    below the trolley, mass ``M``) lumped into ``n`` equal masses on ``n``
+    segments, its free end moved 3 m horizontally (nonlinear, large swing;
+    the winch rope keeps its length to second order), the maneuver the same
+    for every n (at rest to order 14)."""
+    sols = {}
+    t = np.linspace(0.0, tf, 501)
+    for n in ns:
+        kw = dict(masses=[M / n] * (n - 1), L=Lc / n) if n > 1 else {}
+        prob = rope(n, start=(0.0, -Lc), end=(3.0, -Lc), tf=tf, rest_order=14, m=M / n, **kw)
+        sols[n] = dummy_inverse(prob, t)
+    print(f"\ncontrols of a {Lc:g} m, {M:g} kg heavy rope lumped into n masses, against n = {ns[-1]} (max |difference|, and relative to max |u|)")
+    last = sols[ns[-1]]
+    print(f"{'n':>2} {'F_t N':>10} {'M_w N m':>10} {'s m':>10} {'rel F_t':>9} {'rel M_w':>9}")
+    for n in ns[:-1]:
+        d = {k: float(np.max(np.abs(sols[n][k] - last[k]))) for k in ("F_t", "M_w", "s")}
+        rel = {k: d[k] / float(np.max(np.abs(last[k]))) for k in ("F_t", "M_w")}
+        print(f"{n:>2} {d['F_t']:10.4g} {d['M_w']:10.4g} {d['s']:10.4g} {rel['F_t']:9.2e} {rel['M_w']:9.2e}")
+    e = [float(np.max(np.abs(sols[n]["s"] - last["s"]))) for n in ns[:-1]]
+    # error ~ C (1/n - 1/N): the order of s in 1/n from the differences to the finest
+    x = np.array([1 / n - 1 / ns[-1] for n in ns[:-1]])
+    print(f"trolley s: max |s_n - s_{ns[-1]}| / (1/n - 1/{ns[-1]}) = " + ", ".join(f"{v / xv:.3f}" for v, xv in zip(e, x)) + " m (tending to a constant: order 1/n)")
+
+
 if __name__ == "__main__":
     main()
+    converge()

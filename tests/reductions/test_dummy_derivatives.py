@@ -77,3 +77,40 @@ def test_blocks_stay_small_and_equations_stay_quadratic(n):
         if not e.row.startswith("(angle)"):
             gens = sorted(e.expr.free_symbols & unknowns, key=str)
             assert sp.Poly(sp.expand(e.expr), *gens).total_degree() <= 2, e.name
+
+
+# -- the index-3 form: backward Euler ------------------------------------------------------
+@pytest.mark.parametrize(
+    "make, method",
+    [(lambda: chain(2), "be-minimal"), (lambda: chain(3), "be-minimal"), (servodae.models.planar, "be-redundant")],
+    ids=["chain2", "chain3", "planar"],
+)
+def test_backward_euler_on_the_index3_form_equals_todays(make, method):
+    """Offsets lowered by two give the seed's index-3 forms: the chain's
+    (21) (x1 differential, the last mass's jets dummies) and the planar
+    crane's (25) (s, l differential, the load's equations and g = 0 at
+    position level): backward Euler gives today's controls to round-off."""
+    from servodae.reductions.dummy import dummy_time_stepping
+
+    prob = make()
+    got = dummy_time_stepping(prob, 0.05)
+    ref = servodae.solve(prob, method, dt=0.05)
+    for u in prob.controls:
+        assert _close(got[u.name], ref[u.name], rtol=1e-11), u.name
+
+
+def test_backward_euler_converges_at_order_one_on_rope3():
+    """Index 9: the controls' error against the exact inverse halves with
+    dt (measured 3.07, 1.54, 0.77 N in F_t at dt = 0.04, 0.02, 0.01); the
+    crane coordinates are fixed algebraically, exact to round-off."""
+    from servodae.reductions.dummy import dummy_time_stepping
+
+    prob = rope(3)
+    errs = []
+    for dt in (0.04, 0.02):
+        got = dummy_time_stepping(prob, dt)
+        exact = dummy_inverse(prob, got["t"])
+        errs.append(float(np.max(np.abs(got["F_t"] - exact["F_t"]))))
+        assert float(np.max(np.abs(got["s"] - exact["s"]))) < 1e-12
+    assert np.log2(errs[0] / errs[1]) == pytest.approx(1.0, abs=0.05)
+    assert REDUCTIONS["dummy3"].build(prob).index == 3

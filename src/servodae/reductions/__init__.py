@@ -23,7 +23,7 @@ from ..problems import ConstrainedServoProblem, CraneProblem, ServoProblem
 from ..symbolic import DAE
 from ..symbolic.index import dae_index
 from .constrained import constrained_assumption, constrained_exact_form, constrained_forms, constrained_index3_form, unreduced_form
-from .dummy import dummy_form
+from .dummy import dummy_form, dummy_index3_form
 from .crane import crane_blocks, extended_form, flat_form, hessenberg_form, index5_form, redundant_form
 from .extension import extend, null_space_basis, pivot_split, sample_point
 from .minimal import minimal_form, minimal_form_from_extended, minimal_index5_form, minimal_split
@@ -231,6 +231,7 @@ REDUCTIONS: dict[str, Reduction] = {
         Reduction("hessenberg", hessenberg_form, "crane", "index-3 form (12a)-(12b)"),
         Reduction("minimal-index5", _minimal_index5, "minimal", "unreduced index-5 form (23a)-(23b) in minimal coordinates"),
         Reduction("dummy", dummy_form, "structure", "index-1 form by structural analysis and dummy derivatives (the exact inverse, any index)"),
+        Reduction("dummy3", dummy_index3_form, "structure", "index-3 form by dummy derivatives (the offsets of the index-1 form lowered by two)"),
     ]
 }
 

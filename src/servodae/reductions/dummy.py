@@ -32,6 +32,15 @@ numerical system at a time point is larger and sparse (block triangular):
    one after another -- Pryce's stages, in the order a hand derivation
    would take (the load's segment first, the trolley force last).
 
+3. *An index-3 form* for time stepping (:func:`dummy_index3_form`):
+   every offset lowered by two, ``F_i^(k), k <= max(c_i - 2, 0)`` in
+   ``v_j^(k), k <= max(d_j - 2, 0)``; a variable whose next two
+   derivatives still appear becomes a differential coordinate.  For the
+   chains this is the seed's (21), for the planar crane in ``(p, x)`` its
+   (25): backward Euler gives today's controls to round-off
+   (:func:`dummy_time_stepping`), and on a rope of three segments (index 9)
+   it converges at order 1.
+
 Structural analysis sees the true index only where the model shows its
 structure: in minimal coordinates a crane's rope force is eliminated and
 ``J`` is singular (the planar crane in ``(s, l, phi)`` shows 2 degrees of
@@ -72,7 +81,7 @@ from ..symbolic import DAE, Equation, derivative, diff_t, symbol
 from ..symbolic.jets import base_of, order_of
 from .generic import evaluate, scaled_rank
 
-__all__ = ["Structure", "structure", "offsets", "dummy_form", "dummy_guess", "dummy_inverse", "dummy_solution", "refusal"]
+__all__ = ["Structure", "structure", "offsets", "dummy_form", "dummy_guess", "dummy_inverse", "dummy_solution", "dummy_index3_form", "dummy_time_stepping", "refusal"]
 
 _NONE = -(10**6)  # sigma of an absent variable (-inf of Pryce's signature)
 
@@ -456,3 +465,116 @@ def dummy_solution(problem, dt: float = 0.01):
 
     t = time_grid(problem.reference, dt)
     return Solution(t, dummy_inverse(problem, t), problem)
+
+
+# -- an index-3 form for time stepping ---------------------------------------------------
+def dummy_index3_form(problem) -> DAE:
+    """The form of index 3 by dummy derivatives: every offset lowered by two.
+
+    The equations ``F_i^(k), k <= max(c_i - 2, 0)`` in the unknowns
+    ``v_j^(k), k <= max(d_j - 2, 0)``, the last two derivative levels of
+    the index-1 form left out: a variable whose next derivatives appear in
+    what is kept (a crane's trolley ``s`` in its equation of motion, where
+    ``d_s - 2 = 0``) becomes a differential coordinate ``q_j = v_j^(d_j - 2)``
+    whose velocity and acceleration the integrator forms; every other
+    derivative is a dummy.  Differentiating the left-out levels twice gives
+    the index-1 form back: index 3, as the seed's (25) and (21), whose
+    hidden constraints stay implicit in the same way (for the planar crane
+    in ``(p, x)``: the load's equations and ``g = 0`` at position level fix
+    ``(s, l, lambda)``, ``s''`` and ``l''`` come from the integrator and give
+    the controls).  The definitions of reported quantities (``st.least``,
+    the rope angles) keep their levels.
+    """
+    st, sigma, c, d = _analysed(problem)
+    N = len(st.variables)
+    rows_, T = np.arange(N), _transversal(sigma)
+    partner = np.empty(N, dtype=int)
+    partner[T] = rows_
+    defined = {j for j, v in enumerate(st.variables) if v in st.least and d[j] <= st.least[v] and sigma[partner[j], j] < d[j] + 1}
+    defined = {j for j in defined if all(sigma[i, j] == _NONE for i in range(N) if i != partner[j])}  # leaves: only in their definition
+    c3 = np.array([c[i] if T[i] in defined else max(c[i] - 2, 0) for i in range(N)])
+    d3 = np.array([d[j] if j in defined else max(d[j] - 2, 0) for j in range(N)])
+    tdep = frozenset(st.variables) | frozenset(st.problem.gamma)
+    memo: dict = {}
+    rows = []
+    for i, e in enumerate(st.equations):
+        for k, expr in enumerate(_derivatives(e.expr, int(c3[i]), tdep, memo)):
+            rows.append((f"{e.label}" + (f"^({k})" if k else ""), expr, e.row))
+    index = {v: j for j, v in enumerate(st.variables)}
+    top = {}
+    for _, expr, _ in rows:
+        for s in expr.free_symbols:
+            j = index.get(base_of(s))
+            if j is not None and order_of(s) > d3[j]:
+                top[j] = max(top.get(j, 0), order_of(s) - d3[j])
+    if any(k > 2 for k in top.values()):  # pragma: no cover - sigma <= 2 for mechanical systems
+        raise ModelError(f"{problem.name}: an index-3 form by dummy derivatives needs equations of at most second order")
+    q, sub, dummies = [], {}, {}
+    for j, v in enumerate(st.variables):
+        for k in range(1, d3[j] + 1):
+            sub[derivative(v, k)] = _dummy(v, k)
+            dummies[_dummy(v, k)] = derivative(v, k)
+        if j in top:
+            qj = _dummy(v, int(d3[j]))
+            q.append(qj)
+            for k in (1, 2):
+                sub[derivative(v, int(d3[j]) + k)] = derivative(qj, k)
+            if d3[j]:
+                dummies.pop(qj)  # a differential coordinate standing for v^(d - 2)
+    exprs = [r[1].xreplace(sub) for r in rows]
+    z = [_dummy(v, k) for j, v in enumerate(st.variables) for k in range(d3[j] + 1) if _dummy(v, k) not in q]
+    eqs = [Equation("(dd3)", e, f"{r[0]}[{r[2]}]") for e, r in zip(exprs, rows)]
+    roles = {s: st.roles.get(s) or ("dummy" if s in dummies else "coordinate") for s in z + q}
+    meaning = {qj: derivative(base_of_dummy, k) for qj, (base_of_dummy, k) in _dummy_meanings(st, d3, q).items()}
+    return DAE(
+        f"index-3 form by dummy derivatives ({len(q)} differential, {len(z)} algebraic)",
+        tuple(q),
+        tuple(z),
+        eqs,
+        3,
+        {**dummies, **{k: v for k, v in meaning.items() if k != v}},
+        ("(dd3)",),
+        roles,
+        st.problem,
+        key=f"{problem.name}|dummy3",
+    )
+
+
+def _dummy_meanings(st: Structure, d3, q) -> dict:
+    out = {}
+    for j, v in enumerate(st.variables):
+        qj = _dummy(v, int(d3[j]))
+        if qj in q:
+            out[qj] = (v, int(d3[j]))
+    return out
+
+
+def _transversal(sigma: np.ndarray) -> np.ndarray:
+    from scipy.optimize import linear_sum_assignment
+
+    return linear_sum_assignment(sigma, maximize=True)[1]
+
+
+def dummy_time_stepping(problem, dt: float, integrator: str = "be") -> dict[str, np.ndarray]:
+    """``integrator`` (``"be"``, ...) on :func:`dummy_index3_form` with step
+    ``dt`` over the reference's span, started from the dummy-derivative
+    exact inverse at ``t0``: every quantity by name, and ``"t"``."""
+    from ..formulations import formulation
+    from ..integrators import get_integrator
+    from ..solving import time_grid
+
+    t = time_grid(problem.reference, dt)
+    exact = dummy_inverse(problem, t[:1])
+    one = formulation(problem, "dummy").dae
+    value = {one.meaning(symbol(n)): float(v[0]) for n, v in exact.items() if n != "t" and symbol(n) in set(one.variables)}
+    form = formulation(problem, "dummy3")
+    dae = form.dae
+    y0 = []
+    for y in dae.variables:
+        base, k = base_of(y), order_of(y)
+        m = dae.meaning(base)
+        y0.append(value[derivative(m, k) if k else m])
+    Y, _ = get_integrator(integrator).integrate(form, t, np.array(y0))
+    out = form.named(Y, form.jets(t))
+    out["t"] = t
+    return out

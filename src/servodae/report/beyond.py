@@ -10,6 +10,9 @@ method covers (Sects. 2-4) but its two cranes do not exercise.
 * closed loops: the slider-crank, a servo problem with holonomic
   constraints in redundant coordinates (loop closures, the slider position
   prescribed, the crank torque and the joint forces computed);
+* ropes of many segments (index 2n + 3): the controls of one heavy rope
+  converging as the number of segments grows, and backward Euler on the
+  index-3 form by dummy derivatives of a rope of three segments (index 9);
 * non-minimum phase: the two-mass chain with its output beyond the second
   mass, whose bounded inverse is non-causal (:mod:`servodae.stable`): the
   controls on the extended grid, and the order of the collocation in its
@@ -51,6 +54,8 @@ class Case:
     seconds: float = 1.0
     #: A non-minimum-phase problem: its stable inverse on the extended grid; ``dts`` are Radau mesh steps.
     noncausal: bool = False
+    #: A section of its own: ``run(case, root)`` returns what :func:`run_case` returns (the ropes).
+    run: Callable | None = None
 
 
 def _chain(n: int):
@@ -155,7 +160,91 @@ CASES: tuple[Case, ...] = (
         seconds=8.0,
         noncausal=True,
     ),
+    Case(
+        "ropes",
+        "Ropes of many segments: the exact inverse by dummy derivatives (index 2n + 3)",
+        lambda: _rope(3),
+        ("be on the index-3 form by dummy derivatives",),
+        (0.04, 0.02, 0.01),
+        0.02,
+        "One heavy rope (2 m, 100 kg) lumped into n = 1 .. 5 equal masses, its free end moved 3 m: the controls "
+        "converge as n grows (the trolley at order 1/n, as the linearized chain to Petit and Rouchon's heavy-chain "
+        "formula). Minimal extension does not reach n = 3 (index 9); structural analysis with dummy derivatives keeps "
+        "every equation of the model's size (servodae.reductions.dummy, bench/rope_scaling.py).",
+        full_only=True,
+        seconds=40.0,
+        run=lambda case, root: _run_ropes(case, root),
+    ),
 )
+
+
+def _rope(n: int, **kw):
+    from ..models.rope import rope
+
+    return rope(n, **kw)
+
+
+def _heavy_rope(n: int, Lc: float = 2.0, M: float = 100.0):
+    extra = dict(masses=[M / n] * (n - 1), L=Lc / n) if n > 1 else {}
+    return _rope(n, start=(0.0, -Lc), end=(3.0, -Lc), tf=5.0, rest_order=14, m=M / n, **extra)
+
+
+def _run_ropes(case: Case, root: Path) -> dict:
+    """The ropes' section: the controls of one heavy rope for n = 1 .. 5
+    (exact inverses by dummy derivatives), backward Euler on the index-3
+    form of ``case.make()`` (a rope of three segments, index 9) against its
+    exact inverse, and the forward check of that exact inverse."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import servodae
+    from ..reductions.dummy import dummy_inverse, dummy_solution, dummy_time_stepping
+    from .plotting import tight_layout
+
+    t = np.linspace(0.0, 5.0, 501)
+    ns = (1, 2, 3, 4, 5)
+    sols = {n: dummy_inverse(_heavy_rope(n), t) for n in ns}
+    names = ["F_t", "M_w", "s"]
+    write_csv(root / "csv" / "beyond_ropes_heavy.csv", {"t": t, **{f"{k}_n{n}": sols[n][k] for n in ns for k in names}})
+    fig, axes = plt.subplots(1, 3, figsize=(11.4, 3.2), squeeze=False)
+    for ax, k in zip(axes[0], names):
+        for n in ns:
+            ax.plot(t, sols[n][k], linewidth=1.1, color=plt.cm.viridis(n / (len(ns) + 1)), label=f"n = {n}")
+        ax.set_title(k, fontsize=10)
+        ax.set_xlabel("t in s", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle("One heavy rope (2 m, 100 kg) lumped into n masses: the exact controls as n grows", fontsize=11)
+    tight_layout(fig)
+    with atomic_path(root / "fig" / "beyond_ropes_controls.png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    last = sols[ns[-1]]
+    diffs = ", ".join(f"n = {n}: {float(np.max(np.abs(sols[n]['F_t'] - last['F_t']))):.3g} N" for n in ns[:-1])
+    figs = [
+        (
+            "fig/beyond_ropes_controls.png",
+            f"Trolley force, winch torque and trolley position for n = 1 .. 5 (max |F_t - F_t(n = 5)|: {diffs}). {case.what}",
+            ["csv/beyond_ropes_heavy.csv"],
+        )
+    ]
+    prob = case.make()
+    errs = []
+    for dt in case.dts:
+        num = dummy_time_stepping(prob, dt)
+        exact = dummy_inverse(prob, num["t"])
+        errs.append(max(float(np.max(np.abs(num[u.name] - exact[u.name]))) for u in prob.controls))
+    write_csv(root / "csv" / "beyond_ropes_convergence_be.csv", {"dt": np.array(case.dts), "max_control_error": np.array(errs)})
+    table = [{"method": f"{case.methods[0]} ({prob.name}, index {2 * 3 + 3})", "dts": list(case.dts), "errors": errs, "order": _order(case.dts, errs)}]
+    check = servodae.verify(dummy_solution(prob, case.figure_dt))
+    return {
+        "intro": f"{prob.name} and the heavy rope: {case.what}",
+        "figures": figs,
+        "table": table,
+        "check": float(check.max_deviation),
+    }
 
 
 def _order(dts, errs) -> float | None:
@@ -209,6 +298,8 @@ def run_case(case: Case, root: Path) -> dict:
 
     if case.noncausal:
         return _run_noncausal(case, root)
+    if case.run is not None:
+        return case.run(case, root)
     prob = case.make()
     fine = np.linspace(prob.reference.t0, prob.reference.tf, 801)
     ref = servodae.flat_solution(prob, fine)

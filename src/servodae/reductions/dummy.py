@@ -487,11 +487,11 @@ def dummy_index3_form(problem) -> DAE:
     """
     st, sigma, c, d = _analysed(problem)
     N = len(st.variables)
-    rows_, T = np.arange(N), _transversal(sigma)
+    T = _transversal(sigma)
     partner = np.empty(N, dtype=int)
-    partner[T] = rows_
-    defined = {j for j, v in enumerate(st.variables) if v in st.least and d[j] <= st.least[v] and sigma[partner[j], j] < d[j] + 1}
-    defined = {j for j in defined if all(sigma[i, j] == _NONE for i in range(N) if i != partner[j])}  # leaves: only in their definition
+    partner[T] = np.arange(N)
+    # reported quantities defined by one equation each (leaves: in no other equation) keep their levels
+    defined = {j for j, v in enumerate(st.variables) if v in st.least and all(sigma[i, j] == _NONE for i in range(N) if i != partner[j])}
     c3 = np.array([c[i] if T[i] in defined else max(c[i] - 2, 0) for i in range(N)])
     d3 = np.array([d[j] if j in defined else max(d[j] - 2, 0) for j in range(N)])
     tdep = frozenset(st.variables) | frozenset(st.problem.gamma)

@@ -47,7 +47,8 @@ from servodae.formulations import formulation  # noqa: E402
 from servodae.models.chain import chain  # noqa: E402
 from servodae.models.rope import rope  # noqa: E402
 from servodae.reductions import REDUCTIONS, servo_forms  # noqa: E402
-from servodae.reductions.dummy import dummy_form, dummy_inverse  # noqa: E402
+from servodae.reductions.dummy import dummy_form  # noqa: E402
+from servodae.studies.dummy import dummy_inverse  # noqa: E402
 from servodae.solution import Solution  # noqa: E402
 from servodae.solving import time_grid  # noqa: E402
 

@@ -64,10 +64,16 @@ def test_radau_on_the_index1_form_is_high_order(crane):
     assert _slope(errs) > 4.0, errs
 
 
-def test_non_minimum_phase_is_refused():
+def test_non_minimum_phase_is_not_stepped_from_t0():
+    """Unstable internal dynamics (negative damping): stepping from t0 is
+    refused naming the mode; solve discretizes the method over the extended
+    horizon of the stable inverse instead (servodae.stable_stepping)."""
     unstable = absorber_crane(c_a=-20.0)
+    ref = servodae.reference.exact_reference(unstable)
     with pytest.raises(servodae.ModelError, match=r"unstable \(non-minimum phase\): eigenvalue 2\+6j .*mode \(y: .*y_dot: 1\)"):
-        servodae.solve(unstable, "be-redundant", dt=0.01)
+        ref.start(servodae.formulations.formulation(unstable, "redundant"), 0.0)
+    sol = servodae.solve(unstable, "be-redundant", dt=0.01)
+    assert sol.maneuver == (0.0, 4.0) and sol.t[0] < 0.0
 
 
 def test_analyze_reports_the_internal_dynamics_and_their_stability(crane):

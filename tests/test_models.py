@@ -29,7 +29,7 @@ PAPER = ["planar", "rotary"]
 
 
 def test_catalogue_and_lookup():
-    assert list(models.CATALOGUE) == PAPER + ["chain2", "chain", "absorber", "double_pendulum"]
+    assert list(models.CATALOGUE) == PAPER + ["chain2", "chain", "absorber", "double_pendulum", "rope", "slider_crank", "nmp_chain"]
     assert models.get("planar").name == "planar"
     assert models.get("rotary", tf=25.0).reference.tf == 25.0
     assert models.get("chain", n=4).name == "chain4" and len(models.get("chain", n=4).mu) == 4
@@ -58,7 +58,7 @@ def test_models_command_lists_every_model(capsys):
     out = capsys.readouterr().out
     heads = [line.split()[0] for line in out.splitlines() if line.endswith(("(the paper's)", "(beyond the paper)"))]
     assert heads == list(models.CATALOGUE)
-    assert "minimal coordinates mu = (s, l, phi1, phi2)" in out and "crane p = (s, l, y)" in out
+    assert "coordinates (s, l, phi1, phi2), driven (s, l, phi1, phi2)" in out and "driven (s, l, y), multipliers (lambda)" in out
 
 
 @pytest.mark.parametrize("name", PAPER)

@@ -177,9 +177,13 @@ def test_negative_damping_absorber_gets_the_stable_inverse():
     assert np.max(np.abs(sol["x"][pre])) < 1e-12 and np.max(np.abs(sol["y"][pre])) > 1e-4
 
 
-def test_time_stepping_on_a_non_minimum_phase_problem_names_the_cause_and_the_fix():
+def test_time_stepping_on_a_non_minimum_phase_problem_runs_over_the_extended_horizon():
+    # solve takes the one path: the method's form discretized as a boundary-value problem
+    sol = servodae.solve(nmp_chain(), "be-minimal", dt=0.01)
+    assert sol.maneuver == (0.0, 5.0) and sol.t[0] < -7.0 and sol.t[-1] > 13.0
+    # stepping from t0 is what the reference refuses, naming the cause and the fix
     with pytest.raises(servodae.ModelError, match=r"unstable \(non-minimum phase\): eigenvalue 2\.591\+0j at t = 0 s.*method 'flat'"):
-        servodae.solve(nmp_chain(), "be-minimal", dt=0.01)
+        exact_reference(nmp_chain()).start(servodae.formulations.formulation(nmp_chain(), "minimal"), 0.0)
 
 
 def test_a_center_keeps_the_causal_route():
@@ -279,11 +283,10 @@ def shared_chain():
 )
 def test_time_stepping_over_the_extended_horizon_has_the_declared_orders(shared_chain, method, orders):
     """Backward Euler and Radau IIA on the index-3 form (21) as one boundary-value problem over the
-    extended grid (servodae.stable_stepping.time_stepping), against the bounded solution: the orders the
+    extended grid (servodae.solve runs servodae.stable_stepping.time_stepping_on), against the bounded solution: the orders the
     integrators declare for an index-3 DAE (positions / velocities / controls: 1, 1, 1 and 5, 3, 2)."""
-    from servodae.stable_stepping import time_stepping
 
-    sols = [time_stepping(shared_chain, method, dt) for dt in (0.1, 0.05)]
+    sols = [servodae.solve(shared_chain, method, dt=dt) for dt in (0.1, 0.05)]
     assert all(s.maneuver == (0.0, 5.0) and s.t[0] < -7.0 for s in sols)
     errs = [s.errors() for s in sols]
     for name, p in orders.items():
@@ -292,12 +295,15 @@ def test_time_stepping_over_the_extended_horizon_has_the_declared_orders(shared_
 
 
 def test_time_stepping_names_the_methods_it_can_discretize(shared_chain):
-    from servodae.stable_stepping import time_stepping
 
-    with pytest.raises(servodae.ModelError, match=r"method 'bdf2' has no boundary-value discretization .* choose one of .*be-minimal"):
-        time_stepping(shared_chain, "bdf2", 0.1)
+    from servodae.stable_stepping import time_stepping_on
+
+    from servodae.models.absorber import absorber_crane
+
+    with pytest.raises(servodae.ModelError, match=r"(?i)method 'bdf2' has no boundary-value discretization .* choose one of .*be-minimal"):
+        servodae.solve(absorber_crane(c_a=-20.0), "bdf2", dt=0.1)  # a crane with unstable internal dynamics
     with pytest.raises(servodae.ModelError, match=r"'chain2' is not non-minimum phase"):
-        time_stepping(servodae.models.two_mass_chain(), "be-minimal", 0.1)
+        time_stepping_on(servodae.models.two_mass_chain(), "be", "minimal", np.linspace(0.0, 5.0, 51))
 
 
 def _jordan_center_and_saddle(c):

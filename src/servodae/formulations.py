@@ -68,6 +68,12 @@ def _model_key(crane, form: str) -> str:
     return model_key(crane, form, with_params=True)
 
 
+def _in_minimal_coordinates(problem) -> bool:
+    """Every coordinate driven, no multipliers: a servo problem (1), not a
+    crane's redundant coordinates (2) or a mechanism's loop closures."""
+    return not tuple(problem.multipliers) and tuple(problem.driven_coordinates) == tuple(problem.coordinates)
+
+
 #: What a formulation keeps of its problem's values (found with them): the
 #: round-off floor's calibration, the consistent starts and the Newton start
 #: of the exact inverse (:mod:`servodae.reference`).  A view bound to other
@@ -154,9 +160,7 @@ class Formulation:
         coordinate driven, no multipliers: a servo problem (1), or a crane's
         :meth:`~servodae.CraneProblem.to_minimal`), or ``None``."""
         p = self.dae.problem
-        if p is None or tuple(p.multipliers) or tuple(p.driven_coordinates) != tuple(p.coordinates):
-            return None
-        return p
+        return p if p is not None and _in_minimal_coordinates(p) else None
 
     @property
     def meanings(self) -> list:
@@ -265,7 +269,7 @@ class Formulation:
         wanted = list(crane.coordinates) + list(crane.controls) + list(crane.multipliers)
         wanted += [derivative(s) for s in crane.coordinates]
         minimal = self.servo
-        if minimal is not None and minimal is not crane:  # a crane's form in its minimal coordinates
+        if minimal is not None and not _in_minimal_coordinates(crane):  # a crane's form in its minimal coordinates
             wanted += [derivative(s) for s in minimal.coordinates]
         outputs = []
         for s in wanted:
@@ -288,7 +292,7 @@ class Formulation:
         for dummy, meaning in dae.dummies.items():
             rel[meaning] = dummy
         known = set(dae.variables)
-        if self.servo is crane:  # the problem's own minimal coordinates: nothing to express
+        if _in_minimal_coordinates(crane):  # the problem's own minimal coordinates: nothing to express
             return rel
         if self.servo is not None:
             mu, phi = crane.minimal

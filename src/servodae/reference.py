@@ -75,8 +75,12 @@ class _Reference:
             st[s] = self.crane.initial_guess.get(s, 1.0)
             st[derivative(s)] = 0.0
             st[derivative(s, 2)] = 0.0
-        for s in self.crane.u:
+        for s in (*self.crane.u, *self.crane.multipliers):
             st[s] = 0.0
+        if not set(self.form.meanings) <= set(st):  # a form of dummy derivatives: every derivative an unknown
+            from .reductions.dummy import dummy_guess
+
+            return dummy_guess(self.crane, self.form)
         return self.form.y_from_state(st)
 
     def __call__(self, t) -> dict[str, np.ndarray]:
@@ -107,7 +111,7 @@ class _Reference:
         jets0 = gam[0, : 3 * self.crane.a]
         cols = _selection(self.crane, self.form, form)
         if cols is None:  # the coordinate map's Gauss-Newton: state_from itself
-            return form.y_from_state(state_from(self.crane, vals, jets0))
+            return form.y_from_state(state_from(self.crane, vals, jets0, form=self.form))
         names, idx = cols
         return np.concatenate([[vals[n][0] for n in names], jets0])[idx]
 
@@ -117,7 +121,7 @@ class _Reference:
         minimal coordinates with their derivatives."""
         t0 = self.crane.reference.t0 if t0 is None else t0
         t, Y, gam = self.solve([t0])
-        return state_from(self.crane, self._with_accelerations(t, Y, gam), gam[0, : 3 * self.crane.a])
+        return state_from(self.crane, self._with_accelerations(t, Y, gam), gam[0, : 3 * self.crane.a], form=self.form)
 
 
 class FlatReference(_Reference):
@@ -347,7 +351,7 @@ def _continuation(form, t, gam, guess, cols, level, budget, first=None, parent=n
         start = n + 1
 
 
-def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
+def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0, form=None) -> dict:
     """Consistent values ``symbol -> value`` from row ``k`` of the exact
     inverse ``vals`` (by name) and the reference jets at that time: the
     driven coordinates with their derivatives from ``vals`` (``_hat``,
@@ -380,6 +384,9 @@ def state_from(crane, vals: dict, jets: np.ndarray, k: int = 0) -> dict:
         for i, s in enumerate(mu):
             for j in range(3):
                 st[derivative(s, j)] = M[j, i, 0]
+    if form is not None:  # every other unknown of the exact inverse by what it stands for (a dummy derivative's meaning)
+        for name, meaning in zip(form.variable_names, form.meanings):
+            st.setdefault(meaning, vals[name][k])
     return st
 
 
@@ -436,7 +443,7 @@ def _selection(crane, flat, form):
     names = sorted(flat.names)
     tags = {n: np.array([float(i + 1)]) for i, n in enumerate(names)}
     jtags = float(len(names) + 1) + np.arange(3 * crane.a, dtype=float)
-    y = form.y_from_state(state_from(crane, tags, jtags))
+    y = form.y_from_state(state_from(crane, tags, jtags, form=flat))
     src = np.concatenate([np.arange(1.0, len(names) + 1.0), jtags])
     idx = np.array([int(np.flatnonzero(src == v)[0]) for v in y])
     _SELECTIONS[key] = (names, idx)
@@ -902,8 +909,8 @@ class StableInverse(InternalDynamicsReference):
             f"the internal dynamics of {self.crane.name!r} are unstable (non-minimum phase): eigenvalue {format_eigenvalue(lam)} "
             f"at t = {self.eq.times[0]:g} s, mode ({format_mode(self.form.variable_names[: 2 * self.nq], v)}); time "
             "stepping from t0 diverges and its start is not at rest: method 'flat' gives the bounded, non-causal "
-            "inverse (stable inversion with pre- and post-actuation), and servodae.stable_stepping.time_stepping(problem, "
-            "method, dt) the method's discretization over the extended horizon with its boundary conditions"
+            "inverse (stable inversion with pre- and post-actuation), and servodae.solve(problem, method, dt) of a "
+            "time-stepping method its discretization over the extended horizon with the same boundary conditions"
         )
 
     def __call__(self, t) -> dict[str, np.ndarray]:

@@ -44,11 +44,10 @@ class Solution:
         self.values = dict(values)
         self.values.pop("t", None)
         self.maneuver = None
-        if self.values and len(next(iter(self.values.values()))) != self.t.size:
-            # the stable inverse answered a solution's grid with its extension (servodae.stable)
-            from .stable import extended_grid
-
-            self.t, self.maneuver = extended_grid(problem, self.t)
+        ref = getattr(problem, "reference", None)
+        if ref is not None and self.t.size and self.t[0] < ref.t0:
+            # a grid that starts before the maneuver: the stable inverse's pre-actuation (servodae.stable)
+            self.maneuver = (float(ref.t0), float(ref.tf))
         self.problem = problem
         self.formulation = formulation
         self.method = method

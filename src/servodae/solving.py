@@ -21,7 +21,7 @@ import numpy as np
 from .errors import ConvergenceError, InconsistentInitialValuesError, ModelError, ParameterError, ServoDAEError, Status
 from .formulations import Formulation, formulation
 from .integrators import INTEGRATORS, IntegrationFailure, Integrator, get_integrator
-from .reference import InternalDynamicsReference, exact_reference
+from .reference import InternalDynamicsReference, StableInverse, exact_reference
 from .solution import Solution
 
 __all__ = [
@@ -191,10 +191,17 @@ def _integrate_on(problem, integrator, form, t: np.ndarray, initial=None) -> Sol
         # the internal states are free: the user's values set them, the rest is checked
         ref.initial = {k: v for k, v in initial.items() if k in ref.form.variable_names[: 2 * ref.nq]}
         initial = {k: v for k, v in initial.items() if k not in ref.initial}
+    if isinstance(ref, StableInverse) and not (integ.kind == "algebraic" and f is ref.form):
+        # non-minimum phase: the method's discretization over the extended horizon as one
+        # boundary-value problem (stepping from t0 diverges), against the bounded solution
+        from .stable_stepping import TABLEAUS, time_stepping_on
+
+        offered = [k for k, v in METHOD_SPECS.items() if v.integrator in TABLEAUS]
+        return time_stepping_on(problem, integ, f, t, method=integ.name.lower(), methods=offered)
     try:
         if integ.kind == "algebraic" and f is ref.form:
-            # the reference is this method's result: one solve on the grid
-            _, Y, gam = ref.solve(t)
+            # the reference is this method's result: one solve on the grid (the extended one of a stable inverse)
+            t, Y, gam = ref.solve(t)
             values = ref.form.named(Y, gam)
             if initial:
                 _check_initial(f, Y[0], initial)

@@ -4,15 +4,14 @@ the stable inverse, as one sparse nonlinear system with its boundary
 conditions (Taylor and Li 2002; the collocation of :mod:`servodae.stable`),
 instead of stepping from ``t0``, which diverges.
 
-:func:`servodae.solve` refuses time stepping on these problems and points
-here; :func:`time_stepping_on` is what its loop would call for a
-:class:`~servodae.reference.StableInverse`.
+:func:`servodae.solve` of a time-stepping method on such a problem runs
+:func:`time_stepping_on` (from ``solving._integrate_on``, the one path):
+the method's form, its integrator's tableau, the extended grid.
 
 Examples
 --------
 >>> import servodae
->>> from servodae.stable_stepping import time_stepping
->>> sol = time_stepping(servodae.models.nmp_chain(), "radau-minimal", dt=0.1)
+>>> sol = servodae.solve(servodae.models.nmp_chain(), "radau-minimal", dt=0.1)
 >>> sol.maneuver, round(float(sol.t[0]), 2)
 ((0.0, 5.0), -7.2)
 """
@@ -28,10 +27,10 @@ from .reference import StableInverse, _selection, exact_reference, state_from
 from .solution import Solution
 from .stable import collocation
 
-__all__ = ["TABLEAUS", "time_stepping", "time_stepping_on"]
+__all__ = ["TABLEAUS", "time_stepping_on"]
 
 
-#: Integrators whose discretization :func:`time_stepping` sets up over the extended horizon.
+#: Integrators whose discretization :func:`time_stepping_on` sets up over the extended horizon.
 TABLEAUS = {"be": "backward Euler", "radau": "3-stage Radau IIA"}
 
 
@@ -59,51 +58,20 @@ def _converter(problem, flat, form):
     return convert
 
 
-def time_stepping(problem, method: str, dt: float):
-    """A time-stepping method's discretization of the stable inverse:
-    ``method``'s form (the index-3 forms of ``be-minimal``, ``be-redundant``,
-    ``radau-minimal``, ``radau``, or the index-1 form of ``be-index1``,
-    ``radau-index1``) discretized by its integrator (backward Euler or Radau
-    IIA) on the extended grid of step ``dt`` as one sparse nonlinear system
-    with the boundary conditions of the stable inverse (Taylor and Li's
-    route), instead of stepping from ``t0``.
-
-    The left end is the consistent state of the form at ``t0 - T_pre`` made
-    from an internal state ``x_0 + Zu c`` (only the unstable directions
-    free); the right end has no component along the unstable subspace of
-    the end equilibrium.  Errors are measured against the bounded solution
-    (``Solution.errors()``).
-
-    Returns
-    -------
-    Solution
-        On the extended grid, ``maneuver`` set.
-
-    Raises
-    ------
-    ModelError
-        If ``problem`` is not non-minimum phase (use :func:`servodae.solve`),
-        or ``method``'s integrator is not one of :data:`TABLEAUS`.
-    """
-    from .solving import METHOD_SPECS, time_grid
-
-    if method not in METHOD_SPECS:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHOD_SPECS)}")
-    spec = METHOD_SPECS[method]
-    return time_stepping_on(problem, spec.integrator, spec.form, time_grid(problem.reference, dt), method)
-
-
-def _methods() -> list[str]:
-    from .solving import METHOD_SPECS  # the registry of method names: read when a message needs it
-
-    return [k for k, v in METHOD_SPECS.items() if v.integrator in TABLEAUS]
-
-
-def time_stepping_on(problem, integrator, form, t: np.ndarray, method: str | None = None):
-    """:func:`time_stepping` of an integrator (name or instance) on a form
-    (name or formulation) for the grid ``t`` of a solve (extended here):
-    what :func:`servodae.solving._integrate_on` would call for a
-    :class:`StableInverse`."""
+def time_stepping_on(problem, integrator, form, t: np.ndarray, method: str | None = None, methods=()):
+    """A time-stepping method's discretization of the stable inverse: the
+    integrator (name or instance; backward Euler or Radau IIA, :data:`TABLEAUS`)
+    on the form (name or formulation) over the grid ``t`` of a solve,
+    extended to ``[t0 - T_pre, tf + T_post]``, as one sparse nonlinear
+    system with the boundary conditions of the stable inverse (Taylor and
+    Li's route): the left end the consistent state of the form at
+    ``t0 - T_pre`` made from an internal state ``x_0 + Zu c`` (only the
+    unstable directions free), the right end without a component along the
+    unstable subspace of the end equilibrium.  What
+    :func:`servodae.solving._integrate_on` runs for a :class:`StableInverse`;
+    ``methods``: the method names to offer when the integrator has no
+    discretization here.  Errors are measured against the bounded solution
+    (``Solution.errors()``)."""
     if isinstance(integrator, str):
         key = integrator
     else:  # an instance: the registry's key of its class (BDF and the block solve have none here)
@@ -111,7 +79,7 @@ def time_stepping_on(problem, integrator, form, t: np.ndarray, method: str | Non
     if key not in TABLEAUS:
         raise ModelError(
             f"method {method or key!r} has no boundary-value discretization for the stable inverse of "
-            f"{problem.name!r}; choose one of {', '.join(_methods())}, or 'flat'"
+            f"{problem.name!r}; choose one of {', '.join(methods)}, or 'flat'"
         )
     ref = exact_reference(problem)
     if not isinstance(ref, StableInverse):

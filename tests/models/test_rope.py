@@ -11,7 +11,8 @@ import sympy as sp
 
 import servodae
 from servodae.models.rope import rope
-from servodae.reductions.dummy import dummy_inverse, dummy_solution, offsets, structure
+from servodae.reductions.dummy import offsets, structure
+from servodae.studies.dummy import dummy_inverse, dummy_solution
 from servodae.symbolic import symbol
 
 
@@ -119,3 +120,17 @@ def test_uniform_rope_converges_to_the_heavy_chain_at_order_one_over_n():
     order = np.log(e3 / e4) / np.log(4 / 3)
     assert 0.9 < order < 1.4
     assert 0.045 < 4 * e4 < 0.07
+
+
+def test_a_rope_of_three_segments_solves_through_solve():
+    """Index 9: servodae.solve(rope(3), "flat") takes the form of dummy
+    derivatives (the repeated minimal extension does not finish there), the
+    same numbers as the form solved directly, and its controls drive the
+    load along its path."""
+    prob = rope(3)
+    sol = servodae.solve(prob, "flat", dt=0.05)
+    direct = dummy_inverse(prob, sol.t)
+    for n in ("F_t", "M_w", "s", "l"):  # to Newton's tolerance: the two start Newton differently
+        np.testing.assert_allclose(sol[n], direct[n], rtol=0, atol=1e-10 * np.max(np.abs(direct[n])))
+    assert servodae.verify(sol).max_deviation < 1e-6  # the controls interpolated between points 0.05 s apart (8e-12 m at dt = 0.01)
+    assert sol["M_w"][0] == pytest.approx(-prob.params[servodae.symbol("r")] * 9.81 * (100.0 + 2 * 20.0), rel=1e-9)

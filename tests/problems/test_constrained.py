@@ -265,11 +265,6 @@ def test_command_line_refuses_a_slider_beyond_the_reach_in_one_line():
     assert "x = 0.45 m at t = 1 s" in err and "L + r = 0.4 m" in err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="servodae.analysis.check_feasibility runs the crane form's Assumption 1 (det H_bar, crane_blocks) on every "
-    "problem with multipliers; it must leave a ConstrainedServoProblem to its own check_feasibility()",
-)
 def test_command_line_solves_and_verifies_the_slider_crank():
     rc, out, err = _cli("solve", "slider_crank", "--dt", "0.01", "--verify")
     assert rc == 0, err

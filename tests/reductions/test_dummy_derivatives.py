@@ -13,7 +13,8 @@ from servodae.formulations import formulation
 from servodae.models.chain import chain
 from servodae.models.rope import rope
 from servodae.reductions import REDUCTIONS
-from servodae.reductions.dummy import dummy_form, dummy_inverse
+from servodae.reductions.dummy import dummy_form
+from servodae.studies.dummy import dummy_inverse
 
 
 def _close(a, b, rtol=1e-9):
@@ -90,7 +91,7 @@ def test_backward_euler_on_the_index3_form_equals_todays(make, method):
     (21) (x1 differential, the last mass's jets dummies) and the planar
     crane's (25) (s, l differential, the load's equations and g = 0 at
     position level): backward Euler gives today's controls to round-off."""
-    from servodae.reductions.dummy import dummy_time_stepping
+    from servodae.studies.dummy import dummy_time_stepping
 
     prob = make()
     got = dummy_time_stepping(prob, 0.05)
@@ -103,7 +104,7 @@ def test_backward_euler_converges_at_order_one_on_rope3():
     """Index 9: the controls' error against the exact inverse halves with
     dt (measured 3.07, 1.54, 0.77 N in F_t at dt = 0.04, 0.02, 0.01); the
     crane coordinates are fixed algebraically, exact to round-off."""
-    from servodae.reductions.dummy import dummy_time_stepping
+    from servodae.studies.dummy import dummy_time_stepping
 
     prob = rope(3)
     errs = []

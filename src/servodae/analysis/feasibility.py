@@ -485,6 +485,10 @@ def check_feasibility(crane: CraneProblem, times=None, *, cond_limit: float = CO
     _check_reference(crane)
     if not crane.multipliers:
         return  # Assumption 1 and the conditions below are of the constraint forces (2a)
+    own = getattr(crane, "check_feasibility", None)
+    if own is not None:  # a kind with checks of its own (closed loops: the path inside the workspace)
+        own()
+        return
     t = _times(crane, times)
     jets = crane.reference_jets(t)
     _check_reference_factors(crane, t, jets)

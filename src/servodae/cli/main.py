@@ -175,7 +175,7 @@ def _defaults(fn) -> dict[str, Any]:
 def _output_names(problem) -> list[str]:
     """The prescribed quantities of a problem: a crane's load coordinates
     ``x``, a servo problem's reference names ``gamma``."""
-    return [s.name for s in (problem.x if hasattr(problem, "x") else problem.gamma)]
+    return list(problem.output_names)
 
 
 def load_model(spec: str, start=None, end=None, duration=None):
@@ -201,7 +201,8 @@ def load_model(spec: str, start=None, end=None, duration=None):
                 if len(val) != dim:
                     model = cat[spec]()
                     coords = ", ".join(_output_names(model))  # the model's own prescribed outputs
-                    what = "load coordinates" if hasattr(model, "x") else "output values"
+                    # the outputs that are coordinates of the model (a crane's load) are named so
+                    what = "load coordinates" if set(coords.split(", ")) <= {c.name for c in model.coordinates} and model.multipliers else "output values"
                     raise UserError(f"{opt} needs {dim} {what} ({coords}) for the {spec} model, got {len(val)}: {','.join(f'{v:g}' for v in val)}")
                 kw[key] = tuple(val)
         if duration is not None:
@@ -509,10 +510,9 @@ def _unknowns(crane) -> int:
     """Columns of a solution: t, crane and load coordinates and their
     velocities, controls, multipliers, and the dummy derivatives of the crane
     coordinates (exact for the catalogue models)."""
-    if not hasattr(crane, "p"):  # a servo problem: mu, mu_dot, u and the dummies of mu
-        return 1 + 4 * len(crane.mu) + len(crane.u)
-    n_p, n_x = len(crane.p), len(crane.x)
-    return 1 + 2 * (n_p + n_x) + len(crane.u) + len(crane.lam) + 2 * n_p
+    n, driven = len(crane.coordinates), len(crane.driven_coordinates)
+    # the coordinates and velocities, the controls and multipliers, and the dummies of the driven ones
+    return 1 + 2 * n + len(crane.controls) + len(crane.multipliers) + 2 * driven
 
 
 def _check_budget(crane, dt: float, t_end: float | None) -> None:
@@ -726,7 +726,7 @@ def _record_plan(key, crane, spec) -> None:
 
     try:
         unit_of = _unit_of(crane)
-        names = [s.name for s in crane.u + (crane.p if hasattr(crane, "p") else crane.mu)]  # those _error_lines prints
+        names = [s.name for s in (*crane.controls, *crane.driven_coordinates)]  # those _error_lines prints
         record_plan(key, crane, spec, _unknowns(crane), {n: unit_of(n) for n in names})
     except Exception:  # noqa: BLE001 -- the outputs are written; a plan is an optimization
         pass
@@ -748,8 +748,8 @@ def _error_lines(crane, sol, args) -> list[str]:
     from ..verification import control_errors
 
     unit_of = _unit_of(crane)
-    coords = crane.p if hasattr(crane, "p") else crane.mu
-    err = sol.errors([s.name for s in crane.u + coords])
+    coords = crane.driven_coordinates
+    err = sol.errors([s.name for s in (*crane.controls, *coords)])
     n = sol.t.size
     lines = [
         "max |NUM - REF| against the flat reference: "
@@ -893,12 +893,11 @@ def cmd_models(args) -> int:
         pres = getattr(problem, "presentation", None)
         where = "the paper's" if pres is not None and pres.study is not None else "beyond the paper"
         print(f"{name}  ({where})\n    {problem.description}")
-        controls = ", ".join(s.name for s in problem.u)
-        if hasattr(problem, "p"):
-            print(f"    crane p = ({', '.join(s.name for s in problem.p)}), load x = ({', '.join(s.name for s in problem.x)}), controls u = ({controls})")
-        else:
-            outputs = ", ".join(f"{g.name} = {sp_str}" for g, sp_str in zip(problem.gamma, map(str, problem.s)))
-            print(f"    minimal coordinates mu = ({', '.join(s.name for s in problem.mu)}), outputs {outputs}, controls u = ({controls})")
+        controls = ", ".join(s.name for s in problem.controls)
+        names = lambda seq: ", ".join(s.name for s in seq)  # noqa: E731
+        outputs = ", ".join(f"{g.name} = {e}" for g, e in zip(problem.gamma, problem.outputs))
+        lam = f", multipliers ({names(problem.multipliers)})" if problem.multipliers else ""
+        print(f"    coordinates ({names(problem.coordinates)}), driven ({names(problem.driven_coordinates)}){lam}, outputs {outputs}, controls u = ({controls})")
         print(f"    parameters: {params}")
         outs = ", ".join(_output_names(problem))
         print(

@@ -129,6 +129,9 @@ def rope(
     )
     problem.description = f"crane with a rope of {n} segment(s), load (x, z) prescribed: index {2 * n + 3}"
     problem.__dict__["_dummy_structure"] = functools.partial(rope_structure, n)  # called with the problem (or its copy)
+    # from n = 3 on (index 9) its exact inverse ("flat") by structural analysis and dummy
+    # derivatives (reductions/dummy.py): repeated minimal extension does not finish there
+    problem.exact_by_structure = n >= 3
     return problem
 
 

@@ -228,6 +228,7 @@ class ProblemBase:
         "_projection_index",  # the computed index of a servo problem's projection form
         "_internal_solutions",  # the internal-dynamics reference on the grids asked for (a few)
         "_start_origin",  # the exact inverse at t0, from which a copy with another reference continues
+        "_dummy_analysis",  # Pryce's structural analysis of the model (reductions/dummy.py)
     )
     #: Caches of the symbolic model alone; shared by copies.
     _MODEL_CACHES: tuple[str, ...] = (

@@ -349,23 +349,6 @@ class ConstrainedServoProblem(ProblemBase):
         self.reference.require(order, f"the servo constraints of {self.name!r} (relative degree {order}, used by the exact inverse)")
         self._check_reach()
 
-    @property
-    def _feasible_reference(self):
-        """What :func:`servodae.solving.solve` checks once per reference and
-        values, for this form: :meth:`check_feasibility`.
-
-        The crane checks of :func:`servodae.check_feasibility` (``H_bar``
-        (8), cable conditions) are of the crane form; until it dispatches on
-        the form, this answers the solve's "already checked" cache with the
-        checks of this one.
-        """
-        key = (tuple(self.param_values()), tuple(sorted((s.name, v) for s, v in self.initial_guess.items())))
-        seen = self.__dict__.get("_feasible_reference")
-        if seen is None or seen[0] is not self.reference or seen[1] != key:
-            self.check_feasibility()
-            seen = self.__dict__["_feasible_reference"] = (self.reference, key)
-        return seen
-
     def _check_reach(self, count: int = REACH_POINTS) -> None:
         """The outputs can reach the path: ``g(q) = 0, s(q) = gamma(t)`` has
         a solution at ``count`` times from ``t0`` to ``tf`` (least squares
@@ -409,46 +392,6 @@ class ConstrainedServoProblem(ProblemBase):
                     f"{np.max(np.abs(res)):.3g}); keep the prescribed outputs inside the mechanism's workspace"
                 )
             y = fit.x
-
-    @_feasible_reference.setter
-    def _feasible_reference(self, value) -> None:
-        self.__dict__["_feasible_reference"] = value
-
-    @property
-    def guess_origin(self):
-        """``None`` (or a sweep case's origin, set by :func:`servodae.solving.case`),
-        after keeping Newton's start of the exact inverse at ``t0`` with the
-        ``"flat"`` formulation: the initial guess for the coordinates, zero
-        velocities, accelerations, controls and multipliers.
-
-        The generic start (``servodae.reference._Reference._guess_from_initial``)
-        gives no value to multipliers, which the crane's exact form (13)
-        eliminates but this form keeps (``no initial value for lambda1``);
-        until it does, the start is kept where ``_Reference._guess`` looks
-        for it first (the flat formulation's ``_newton_guess``, keyed by
-        the initial guess).  :class:`FlatReference` makes that formulation,
-        then reads this attribute before its first guess.
-        """
-        kept = self.__dict__.get("guess_origin")
-        if kept is not None:
-            return kept
-        form = self.__dict__.get("_formulations", {}).get("flat")  # made by the reference before its first guess
-        if form is None:
-            return None
-        key = tuple(sorted((s.name, float(v)) for s, v in self.initial_guess.items()))
-        seeded = form.__dict__.get("_newton_guess")
-        if seeded is None or seeded[0] != key:
-            st = {}
-            for c in self.q:
-                st[c] = self.initial_guess.get(c, 1.0)
-                st[derivative(c)] = st[derivative(c, 2)] = 0.0
-            st.update({v: 0.0 for v in self.u + self.lam})
-            form.__dict__["_newton_guess"] = (key, form.y_from_state(st))
-        return None
-
-    @guess_origin.setter
-    def guess_origin(self, value) -> None:
-        self.__dict__["guess_origin"] = value
 
     def __repr__(self) -> str:
         return (

@@ -155,6 +155,8 @@ def _minimal_index5(problem) -> DAE:
 
 
 def _flat(problem) -> DAE:
+    if getattr(problem, "exact_by_structure", False):  # a model that asks for it (the ropes): any index
+        return dummy_form(problem)
     if isinstance(problem, ConstrainedServoProblem):
         return constrained_exact_form(problem)
     if isinstance(problem, ServoProblem):

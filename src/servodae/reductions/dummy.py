@@ -38,7 +38,7 @@ numerical system at a time point is larger and sparse (block triangular):
    derivatives still appear becomes a differential coordinate.  For the
    chains this is the seed's (21), for the planar crane in ``(p, x)`` its
    (25): backward Euler gives today's controls to round-off
-   (:func:`dummy_time_stepping`), and on a rope of three segments (index 9)
+   (:func:`servodae.studies.dummy.dummy_time_stepping`), and on a rope of three segments (index 9)
    it converges at order 1.
 
 Structural analysis sees the true index only where the model shows its
@@ -81,7 +81,7 @@ from ..symbolic import DAE, Equation, derivative, diff_t, symbol
 from ..symbolic.jets import base_of, order_of
 from .generic import evaluate, scaled_rank
 
-__all__ = ["Structure", "structure", "offsets", "dummy_form", "dummy_guess", "dummy_inverse", "dummy_solution", "dummy_index3_form", "dummy_time_stepping", "refusal"]
+__all__ = ["Structure", "structure", "offsets", "dummy_form", "dummy_guess", "dummy_index3_form", "refusal"]
 
 _NONE = -(10**6)  # sigma of an absent variable (-inf of Pryce's signature)
 
@@ -283,10 +283,7 @@ def _analysed(problem):
                 "the dummy-derivative form is the pointwise exact inverse of flat problems only; use the form 'flat'"
             )
         return st, sigma, c, d
-    key = "_dummy_analysis"
-    if key not in problem.__dict__:  # symbolic only, the same for every copy (the guess aside)
-        problem.__dict__[key] = build()
-    return problem.__dict__[key]
+    return problem.cache("_dummy_analysis", build)  # symbolic; a copy (another guess, reference) analyses again
 
 
 # -- the reduced form -------------------------------------------------------------------
@@ -440,33 +437,6 @@ def dummy_guess(problem, form) -> np.ndarray:
     return np.array([value.get(s, 0.0) for s in form.meanings])
 
 
-def dummy_inverse(problem, t) -> dict[str, np.ndarray]:
-    """The exact inverse of ``problem`` at the sorted times ``t`` (from
-    ``t0``) by the compiled dummy-derivative form: every quantity by name
-    (coordinates and their derivatives, controls, multipliers), and ``"t"``."""
-    from ..formulations import formulation
-    from ..integrators.block import BlockSolve
-
-    form = formulation(problem, "dummy")
-    t = np.atleast_1d(np.asarray(t, dtype=float))
-    gam = form.jets(t)
-    Y = BlockSolve().solve(form, t, dummy_guess(problem, form), gam, what="exact inverse by dummy derivatives")[0]
-    out = form.named(Y, gam)
-    out["t"] = t
-    return out
-
-
-def dummy_solution(problem, dt: float = 0.01):
-    """:func:`dummy_inverse` on the grid of step ``dt`` over the reference's
-    span, as a :class:`~servodae.Solution` (for :func:`servodae.verify`, the
-    CSV writer and the plots)."""
-    from ..solution import Solution
-    from ..solving import time_grid
-
-    t = time_grid(problem.reference, dt)
-    return Solution(t, dummy_inverse(problem, t), problem)
-
-
 # -- an index-3 form for time stepping ---------------------------------------------------
 def dummy_index3_form(problem) -> DAE:
     """The form of index 3 by dummy derivatives: every offset lowered by two.
@@ -555,26 +525,3 @@ def _transversal(sigma: np.ndarray) -> np.ndarray:
     return linear_sum_assignment(sigma, maximize=True)[1]
 
 
-def dummy_time_stepping(problem, dt: float, integrator: str = "be") -> dict[str, np.ndarray]:
-    """``integrator`` (``"be"``, ...) on :func:`dummy_index3_form` with step
-    ``dt`` over the reference's span, started from the dummy-derivative
-    exact inverse at ``t0``: every quantity by name, and ``"t"``."""
-    from ..formulations import formulation
-    from ..integrators import get_integrator
-    from ..solving import time_grid
-
-    t = time_grid(problem.reference, dt)
-    exact = dummy_inverse(problem, t[:1])
-    one = formulation(problem, "dummy").dae
-    value = {one.meaning(symbol(n)): float(v[0]) for n, v in exact.items() if n != "t" and symbol(n) in set(one.variables)}
-    form = formulation(problem, "dummy3")
-    dae = form.dae
-    y0 = []
-    for y in dae.variables:
-        base, k = base_of(y), order_of(y)
-        m = dae.meaning(base)
-        y0.append(value[derivative(m, k) if k else m])
-    Y, _ = get_integrator(integrator).integrate(form, t, np.array(y0))
-    out = form.named(Y, form.jets(t))
-    out["t"] = t
-    return out

@@ -35,7 +35,7 @@ import sympy as sp
 from ..symbolic import DAE, Equation
 from ..errors import ModelError, SplitError
 from ..symbolic import derivative, diff_t, symbol, tidy
-from .generic import block_is_generic, evaluate, generic_points, generic_rank, scaled_pivots
+from .generic import block_is_generic, evaluate, generic_points, generic_rank, pivot_columns, scaled_pivots
 
 __all__ = ["extend", "pivot_columns", "pivot_split", "sample_point", "null_space_basis", "rows", "roles"]
 
@@ -61,32 +61,6 @@ def sample_point(problem, symbols: Sequence[sp.Symbol], t: float | None = None, 
         if s not in pt:
             pt[s] = problem.initial_guess.get(s, float(rng.uniform(0.5, 1.5)))
     return pt
-
-
-def pivot_columns(A: np.ndarray, rtol: float = 1e-10) -> tuple[list[int], int]:
-    """Gaussian elimination with complete pivoting on a numeric ``k x n`` block.
-
-    Returns the chosen pivot columns in their original order and the rank
-    found (``< k`` when a pivot falls below ``rtol`` of the largest entry).
-    """
-    A = np.array(A, dtype=float)
-    k, n = A.shape
-    rows, cols = list(range(k)), list(range(n))
-    chosen: list[int] = []
-    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
-    for _ in range(k):
-        sub = np.abs(A[np.ix_(rows, cols)])
-        i, j = np.unravel_index(np.argmax(sub), sub.shape)
-        if sub[i, j] <= rtol * scale:
-            break
-        r, c = rows[i], cols[j]
-        chosen.append(c)
-        for rr in rows:
-            if rr != r:
-                A[rr, :] -= A[rr, c] / A[r, c] * A[r, :]
-        rows.remove(r)
-        cols.remove(c)
-    return sorted(chosen), len(chosen)
 
 
 def pivot_split(C: sp.Matrix, q: Sequence[sp.Symbol], point: dict, what: str, fixed=()) -> list[int]:
@@ -203,7 +177,14 @@ def extend(
         if set(q2) - set(q) or len(q2) != c.shape[0]:
             raise SplitError(f"split {q2} must be {c.shape[0]} of the differential coordinates {q}")
         block = c.jacobian(sp.Matrix(q2))
-        if not block_is_generic(block, generic_points(sample_point(prob, q), prob.params, extra=block.free_symbols)):
+        start = sample_point(prob, q)
+        # a split the user gives must hold where the solve starts, and generically
+        if not block_is_generic(block, [start]):
+            raise SplitError(
+                f"the block of the Jacobian of {list(constraints)} for the split {q2} is singular at the initial guess "
+                "(condition (16)), where the solve starts; choose another split or leave it to servodae"
+            )
+        if not block_is_generic(block, generic_points(start, prob.params, extra=block.free_symbols)):
             raise SplitError(f"the block of the Jacobian of {list(constraints)} for the split {q2} is singular (condition (16))")
     tdep = set(q) | set(prob.gamma)
     c1 = c.applyfunc(lambda e: _diff_t(e, frozenset(tdep)))

@@ -204,11 +204,35 @@ def scaled_rank(A: np.ndarray, rtol: float = RTOL) -> int:
     return int(np.sum(sv > rtol * sv[0])) if sv.size and sv[0] > 0 else 0
 
 
+def pivot_columns(A: np.ndarray, rtol: float = 1e-10) -> tuple[list[int], int]:
+    """Gaussian elimination with complete pivoting on a numeric ``k x n`` block.
+
+    Returns the chosen pivot columns in their original order and the rank
+    found (``< k`` when a pivot falls below ``rtol`` of the largest entry).
+    """
+    A = np.array(A, dtype=float)
+    k, n = A.shape
+    rows, cols = list(range(k)), list(range(n))
+    chosen: list[int] = []
+    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
+    for _ in range(k):
+        sub = np.abs(A[np.ix_(rows, cols)])
+        i, j = np.unravel_index(np.argmax(sub), sub.shape)
+        if sub[i, j] <= rtol * scale:
+            break
+        r, c = rows[i], cols[j]
+        chosen.append(c)
+        for rr in rows:
+            if rr != r:
+                A[rr, :] -= A[rr, c] / A[r, c] * A[r, :]
+        rows.remove(r)
+        cols.remove(c)
+    return sorted(chosen), len(chosen)
+
+
 def scaled_pivots(A: np.ndarray, rtol: float = RTOL) -> tuple[list[int], int]:
     """Complete pivoting on the equilibrated ``A`` (k x n): the pivot columns
     in their original order and the rank found."""
-    from .extension import pivot_columns
-
     return pivot_columns(equilibrate(A)[0], rtol)
 
 

@@ -200,7 +200,7 @@ def _run_ropes(case: Case, root: Path) -> dict:
     import matplotlib.pyplot as plt
 
     import servodae
-    from ..reductions.dummy import dummy_inverse, dummy_solution, dummy_time_stepping
+    from ..studies.dummy import dummy_inverse, dummy_solution, dummy_time_stepping
     from .plotting import tight_layout
 
     t = np.linspace(0.0, 5.0, 501)

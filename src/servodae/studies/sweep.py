@@ -186,6 +186,8 @@ def _portable(problem):
     for k in tuple(problem._DERIVED_CACHES) + tuple(problem._MODEL_CACHES):
         new.__dict__.pop(k, None)
     new.__dict__.pop("_feasible_reference", None)
+    if new.__dict__.get("guess_from") is not None:  # the problem whose start the exact inverse continues from
+        new.guess_from = _portable(new.guess_from)
     return new
 
 

@@ -58,12 +58,11 @@ def model_key(problem, what: str, *, with_params: bool = False) -> str:
     guess, reference at t0; with ``with_params`` the parameter values too)
     and the source of the derivation code."""
     parts = [what, type(problem).__name__, problem.name, sp.__version__]
-    if hasattr(problem, "mu"):  # a ServoProblem (minimal coordinates)
-        parts += [sp.srepr(e) for e in (problem.M, problem.f, problem.B, problem.s)]
-        parts += [repr([s.name for s in seq]) for seq in (problem.mu, problem.u, problem.gamma, problem.param_symbols)]
-    else:
-        parts += [sp.srepr(e) for e in (problem.M, problem.f, problem.B1, problem.g)]
-        parts += [repr([s.name for s in seq]) for seq in (problem.p, problem.x, problem.u, problem.lam, problem.gamma, problem.param_symbols)]
+    # the one problem interface (servodae.problems.ProblemBase), whatever the kind
+    parts += [sp.srepr(sp.Matrix(e)) for e in (problem.mass_matrix, problem.forcing, problem.input_matrix, problem.constraints, problem.outputs)]
+    groups = (problem.coordinates, problem.driven_coordinates, problem.controls, problem.multipliers, problem.gamma, problem.param_symbols)
+    parts += [repr([s.name for s in seq]) for seq in groups]
+    parts.append(repr(bool(getattr(problem, "exact_by_structure", False))))  # which reduction gives "flat"
     parts += [sp.srepr(c.expr) + c.quantity + c.remedy for c in getattr(problem, "conditions", ())]
     if getattr(problem, "minimal", None) is not None:
         parts += [repr([s.name for s in problem.minimal[0]]), sp.srepr(problem.minimal[1]), repr(problem.minimal_split)]

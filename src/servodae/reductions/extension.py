@@ -182,7 +182,7 @@ def extend(
         if not block_is_generic(block, [start]):
             raise SplitError(
                 f"the block of the Jacobian of {list(constraints)} for the split {q2} is singular at the initial guess "
-                "(condition (16)), where the solve starts; choose another split or leave it to servodae"
+                "(condition (16)), where the solve starts: check the constraints, or pass another initial_guess"
             )
         if not block_is_generic(block, generic_points(start, prob.params, extra=block.free_symbols)):
             raise SplitError(f"the block of the Jacobian of {list(constraints)} for the split {q2} is singular (condition (16))")

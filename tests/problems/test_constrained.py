@@ -342,3 +342,10 @@ def test_problems_that_differ_only_in_their_outputs_do_not_share_compiled_forms(
         sol = servodae.solve(prob, "flat", dt=0.1)
         out = prob.output_values(sol)["s1" if prob is second else "y"]
         assert np.max(np.abs(out - prob.reference.jets(sol.t, 0)[:, 0])) < 1e-12
+
+
+def test_analyze_describes_the_closed_loop():
+    """servodae analyze of a mechanism (it raised "Matrix size mismatch")."""
+    text = servodae.analyze(servodae.models.get("slider_crank"))
+    assert "m = 2 loop closure(s)" in text and "differentiation index" in text
+    assert "rank 3 of 3 (nonsingular: index 3)" in text and "differentially flat" in text

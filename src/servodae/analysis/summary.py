@@ -50,6 +50,8 @@ def analyze(crane: CraneProblem) -> str:
     """
     if isinstance(crane, ServoProblem):
         return _analyze_servo(crane)
+    if not isinstance(crane, CraneProblem):
+        return _analyze_constrained(crane)
     lines = [f"{crane.name}: {crane.description}" if crane.description else crane.name]
     lines.append(
         f"  n = {crane.n} redundant coordinates (p = {', '.join(s.name for s in crane.p)}; x = {', '.join(s.name for s in crane.x)}), "
@@ -107,6 +109,36 @@ def _analyze_servo(servo: ServoProblem) -> str:
         lines.append(f"  realization (Sect. 2): {realization(servo)}")
     except ModelError as e:  # pragma: no cover - a degenerate output map
         lines.append(f"  realization: {e}")
+    last = forms[-1]
+    if last.purely_algebraic:
+        lines.append("  differentially flat: the index-1 form is purely algebraic (the exact inverse)")
+    else:
+        lines.append(f"  internal dynamics (Remark 6): {', '.join(s.name for s in last.q)} stay differential in the index-1 form")
+    return "\n".join(lines)
+
+
+def _analyze_constrained(problem) -> str:
+    """The summary of a servo problem with loop closures in redundant
+    coordinates (:class:`~servodae.problems.ConstrainedServoProblem`): sizes,
+    the rounds of minimal extension with their true indices, the
+    generalization of Assumption 1 at generic points of ``g(q) = 0``."""
+    from ..reductions.constrained import constrained_assumption, constrained_forms
+
+    names = lambda seq: ", ".join(s.name for s in seq)  # noqa: E731
+    lines = [f"{problem.name}: {problem.description}" if problem.description else problem.name]
+    lines.append(
+        f"  n = {len(problem.coordinates)} coordinates ({names(problem.coordinates)}), m = {len(problem.multipliers)} loop "
+        f"closure(s) (multipliers {names(problem.multipliers)}), a = {problem.a} controls ({names(problem.controls)}), "
+        f"outputs s = ({', '.join(str(e) for e in problem.outputs)})"
+    )
+    forms = constrained_forms(problem)
+    idx = [f"{f.name}: {differentiation_index(f, max_index=forms[0].index + 1)}" for f in forms]
+    lines.append(f"  minimal extension in {len(forms) - 1} round(s); differentiation index " + "; ".join(idx))
+    A = constrained_assumption(problem)
+    lines.append(
+        f"  Assumption 1 (generalized: [[G M^-1 G^T, G M^-1 B^T], [S M^-1 G^T, S M^-1 B^T]]) at {A.points} points of g(q) = 0: "
+        f"rank {A.rank_A} of {A.size}" + (" (nonsingular: index 3)" if A.index3 else " (singular: index above 3)")
+    )
     last = forms[-1]
     if last.purely_algebraic:
         lines.append("  differentially flat: the index-1 form is purely algebraic (the exact inverse)")

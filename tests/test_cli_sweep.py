@@ -119,7 +119,7 @@ def test_the_time_estimate_is_measured_and_the_limit_can_be_raised():
     t0 = time.perf_counter()
     servodae.sweep(planar, "be-redundant", 0.01, params={"m": np.linspace(50, 150, 200)}, keep=["F_t"], errors=False, workers=1)
     measured = time.perf_counter() - t0
-    assert measured / 4 < est["seconds"] < 4 * measured
+    assert measured / 10 < est["seconds"] < 10 * measured  # within 3x is the benchmark's claim (bench/sweep.py); a test on a shared machine allows more
     line = assert_user_error(run_here("sweep", "planar", "--param", "m=50:150:40", "--dt", "0.01", "--max-time", "0.001"), "--max-time", "one case measured")
     assert "cases x 301 points take about" in line
 

@@ -99,10 +99,12 @@ SCRIPT = textwrap.dedent(
 META = ("kernels", "numba imported")
 
 
-#: Models whose Numba kernels take a minute each to compile on an empty
-#: cache (the double pendulum's exact inverse: 52 s; a rope of three
-#: segments: 72 s): compared in the slow run (``pytest -m slow``).
-SLOW_MODELS = ("double_pendulum", "rope")
+#: Models whose Numba kernels take long to compile on an empty cache (the
+#: double pendulum's exact inverse: 52 s; a rope: 72 s; the rotary crane,
+#: the three-mass chain and the absorber 6-10 s each): compared in the slow
+#: run (``pytest -m slow``); the suite compares a crane, a servo problem, a
+#: closed loop and a stable inverse.
+SLOW_MODELS = ("double_pendulum", "rope", "rotary", "chain", "absorber")
 QUICK_MODELS = tuple(m for m in models.CATALOGUE if m not in SLOW_MODELS)
 
 

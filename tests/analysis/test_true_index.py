@@ -46,6 +46,7 @@ def double_pendulum():
     return servodae.models.double_pendulum_crane()
 
 
+@pytest.mark.slow  # 13 s on an empty cache; tests/reductions/test_generic_structure.py finds index 7 for L2 = 1.5 in the suite
 def test_double_pendulum_index_seven_found_and_reduced(double_pendulum):
     """Three rounds of minimal extension, each form with its true index; the
     projection form of a mixed realization loses more than two levels

@@ -5,6 +5,7 @@ units with an elastic winch shaft, and the scaled pivoting itself."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import sympy as sp
 
 import servodae
@@ -63,6 +64,7 @@ def test_double_pendulum_with_a_long_lower_rope_has_index_7():
     assert abs(sol["M_w"][-1] + 0.1 * 120.0 * 9.81) < 1e-6
 
 
+@pytest.mark.slow  # 20 s on an empty cache; the scaled pivoting itself: test_pivot_split_scales_rows_and_columns
 def test_si_crane_with_an_elastic_winch_shaft_reduces():
     # the Jacobian's singular values span 4.7e14 .. 0.1: an unscaled
     # tolerance refused it ("rank 1 < 4") or dropped rows of the combination

@@ -39,7 +39,11 @@ def _default_forms(name):
     return _DEFAULTS[name]
 
 
-@pytest.mark.parametrize("name", sorted(CATALOGUE))
+#: Models whose minimal extension takes half a minute a draw on an empty cache: in the slow run (pytest -m slow).
+SLOW = ("double_pendulum", "rope")
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in sorted(CATALOGUE)])
 @settings(PROPERTY, max_examples=2)
 @given(data=st.data())
 def test_forms_and_solution_over_parameter_decades(name, data):

@@ -5,9 +5,7 @@ where the model says it is."""
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -21,8 +19,17 @@ MODELS = list(CATALOGUE)
 
 
 def _cli(tmp_path, *args):
-    env = dict(os.environ, MPLBACKEND="Agg")
-    res = subprocess.run([sys.executable, "-m", "servodae", *args], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600)
+    """The command in this process, in ``tmp_path`` (an interpreter per call
+    cost two seconds of start-up each, eighteen times)."""
+    import contextlib
+    import io
+
+    from servodae.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(tmp_path), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(list(args))
+    res = subprocess.CompletedProcess(args, rc, out.getvalue(), err.getvalue())
     assert res.returncode == 0, res.stderr[-2000:]
     return res
 

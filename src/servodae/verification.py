@@ -6,18 +6,18 @@ are compared with the prescribed ``gamma(t)``.  A correct inverse keeps the
 load on its path; the deviation measures the error of the controls (and of
 their interpolation).  Every kind of model is simulated:
 
-============================  =====================================  ==========================
-model                         simulated system                       ``coordinates``
-============================  =====================================  ==========================
-crane with a coordinate map   (23a) = (1a) in ``mu`` through (15),   ``"minimal"`` (default)
-                              an ODE
-crane (with or without map)   (2a)-(2b) in ``q = (p, x)``: index 1   ``"redundant"`` (default
-                              with Baumgarte stabilization, and a    without a map)
-                              projection at every restart
-:class:`ConstrainedServoProblem` ``M q'' = f + B^T u - G^T lambda``,   ``"redundant"``
-                              ``g(q) = 0`` in ``q``, the same way
-:class:`ServoProblem`         (1a) in ``mu``, an ODE                 ``"minimal"``
-============================  =====================================  ==========================
+=================================  =====================================  ==========================
+model                              simulated system                       ``coordinates``
+=================================  =====================================  ==========================
+crane with a coordinate map        (23a) = (1a) in ``mu`` through (15),   ``"minimal"`` (default)
+                                   an ODE
+crane (with or without map)        (2a)-(2b) in ``q = (p, x)``: index 1   ``"redundant"`` (default
+                                   with Baumgarte stabilization, and a    without a map)
+                                   projection at every restart
+:class:`ConstrainedServoProblem`   ``M q'' = f + B^T u - G^T lambda``,    ``"redundant"``
+                                   ``g(q) = 0`` in ``q``, the same way
+:class:`ServoProblem`              (1a) in ``mu``, an ODE                 ``"minimal"``
+=================================  =====================================  ==========================
 
 **Minimal coordinates.**  ``M(mu) mu'' = f(mu, mu') + B(mu)^T u(t)`` (1a),
 with ``M``, ``f``, ``B`` of the problem itself or, for a crane, of

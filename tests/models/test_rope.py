@@ -66,6 +66,7 @@ def test_rope1_exact_inverse_equals_the_planar_cranes_controls():
     assert _close(np.sin(got["phi1"]), (ref["x"] - ref["s"]) / ref["l"])
 
 
+@pytest.mark.slow  # 24 s on an empty cache (the double pendulum's and rope2's minimal extensions); rope1 against the planar crane stays in the suite
 def test_rope2_is_the_double_pendulum_crane():
     """With L = 1 and a 20 kg hook, rope(2) is the double-pendulum crane: the
     same model at random points, and the same controls and angles from the

@@ -56,7 +56,7 @@ def positions(n: int, L=None):
 
 
 def rope(
-    n: int = 2,
+    n: int = 3,
     *,
     start=(0.0, -5.0),
     end=(3.0, -4.0),
@@ -132,6 +132,8 @@ def rope(
     # from n = 3 on (index 9) its exact inverse ("flat") by structural analysis and dummy
     # derivatives (reductions/dummy.py): repeated minimal extension does not finish there
     problem.exact_by_structure = n >= 3
+    if n >= 3:  # no index-3 form of minimal extension there: the exact inverse is the method
+        problem.default_method = "flat"
     return problem
 
 

@@ -109,11 +109,7 @@ def _analyze_servo(servo: ServoProblem) -> str:
         lines.append(f"  realization (Sect. 2): {realization(servo)}")
     except ModelError as e:  # pragma: no cover - a degenerate output map
         lines.append(f"  realization: {e}")
-    last = forms[-1]
-    if last.purely_algebraic:
-        lines.append("  differentially flat: the index-1 form is purely algebraic (the exact inverse)")
-    else:
-        lines.append(f"  internal dynamics (Remark 6): {', '.join(s.name for s in last.q)} stay differential in the index-1 form")
+    lines.append(_flatness(forms[-1]))
     return "\n".join(lines)
 
 
@@ -139,9 +135,12 @@ def _analyze_constrained(problem) -> str:
         f"  Assumption 1 (generalized: [[G M^-1 G^T, G M^-1 B^T], [S M^-1 G^T, S M^-1 B^T]]) at {A.points} points of g(q) = 0: "
         f"rank {A.rank_A} of {A.size}" + (" (nonsingular: index 3)" if A.index3 else " (singular: index above 3)")
     )
-    last = forms[-1]
-    if last.purely_algebraic:
-        lines.append("  differentially flat: the index-1 form is purely algebraic (the exact inverse)")
-    else:
-        lines.append(f"  internal dynamics (Remark 6): {', '.join(s.name for s in last.q)} stay differential in the index-1 form")
+    lines.append(_flatness(forms[-1]))
     return "\n".join(lines)
+
+
+def _flatness(last) -> str:
+    """The line on the last round of minimal extension: flat, or the internal dynamics it keeps."""
+    if last.purely_algebraic:
+        return "  differentially flat: the index-1 form is purely algebraic (the exact inverse)"
+    return f"  internal dynamics (Remark 6): {', '.join(s.name for s in last.q)} stay differential in the index-1 form"
